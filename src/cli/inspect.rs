@@ -1,0 +1,148 @@
+//! `cf-scan inspect`
+
+use std::path::{Path, PathBuf};
+
+use cf_scan::ingest::highd::{RecordingMeta, read_tracks_meta};
+use cf_scan::ingest::pair_table;
+use cf_scan::{Error, Result};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// highD data/ directories or meta/tracks files, pair tables, frame tables.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+}
+
+/// Describes a highD recording from its meta files and checks them against each other.
+fn highd_meta(dir: &Path, number: &str) -> Result<()> {
+    let rm_path = dir.join(format!("{number}_recordingMeta.csv"));
+    let tm_path = dir.join(format!("{number}_tracksMeta.csv"));
+    let rm = RecordingMeta::read(&rm_path)?;
+    let tm = read_tracks_meta(&tm_path)?;
+    let cars = tm
+        .iter()
+        .filter(|m| m.class.eq_ignore_ascii_case("car"))
+        .count();
+    let trucks = tm
+        .iter()
+        .filter(|m| m.class.eq_ignore_ascii_case("truck"))
+        .count();
+    let lc = tm.iter().filter(|m| m.num_lane_changes > 0).count();
+    let dir1 = tm.iter().filter(|m| m.driving_direction == 1).count();
+    let frames: i64 = tm.iter().map(|m| m.num_frames).sum();
+    let driven_time = frames as f64 / rm.frame_rate;
+    println!(
+        "highD recording {} ({}): {} Hz, {:.1} s, location {}, {} vehicles ({cars} cars, {trucks} trucks), \
+         {dir1} towards -x / {} towards +x, {lc} with lane changes, lanes {} + {}",
+        rm.id,
+        dir.display(),
+        rm.frame_rate,
+        rm.duration,
+        rm.location_id,
+        tm.len(),
+        tm.len() - dir1,
+        rm.upper_lane_markings.len().saturating_sub(1),
+        rm.lower_lane_markings.len().saturating_sub(1),
+    );
+    let mut problems = Vec::new();
+    if rm.num_vehicles != tm.len() as i64 {
+        problems.push(format!(
+            "numVehicles {} but {} rows",
+            rm.num_vehicles,
+            tm.len()
+        ));
+    }
+    if rm.num_cars != cars as i64 || rm.num_trucks != trucks as i64 {
+        problems.push(format!(
+            "numCars/numTrucks {}/{} but classes give {cars}/{trucks}",
+            rm.num_cars, rm.num_trucks
+        ));
+    }
+    if (driven_time - rm.total_driven_time).abs() > 0.01 * rm.total_driven_time.max(1.0) {
+        problems.push(format!(
+            "totalDrivenTime {} s but numFrames add up to {driven_time:.2} s",
+            rm.total_driven_time
+        ));
+    }
+    if problems.is_empty() {
+        println!("  meta files agree (vehicle counts, classes, driven time)");
+        Ok(())
+    } else {
+        Err(Error::input(&rm_path, problems.join("; ")))
+    }
+}
+
+fn inspect_one(p: &Path) -> Result<()> {
+    let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    if p.is_dir() {
+        let (recs, meta_only) = cf_scan::ingest::highd::scan_dir(p)?;
+        let mut numbers: Vec<String> = recs.iter().map(|r| r.number.clone()).collect();
+        numbers.extend(meta_only);
+        numbers.sort();
+        if numbers.is_empty() {
+            let resolved = cf_scan::ingest::resolve(&[p.to_path_buf()])?;
+            for i in resolved.inputs {
+                inspect_one(i.path())?;
+            }
+            return Ok(());
+        }
+        for n in numbers {
+            highd_meta(p, &n)?;
+            let tracks = p.join(format!("{n}_tracks.csv"));
+            println!(
+                "  tracks file: {}",
+                if tracks.is_file() {
+                    "present"
+                } else {
+                    "absent (meta only)"
+                }
+            );
+        }
+        return Ok(());
+    }
+    for suffix in ["_tracks.csv", "_tracksMeta.csv", "_recordingMeta.csv"] {
+        if let Some(n) = name.strip_suffix(suffix) {
+            return highd_meta(p.parent().unwrap_or(Path::new(".")), n);
+        }
+    }
+    if name.ends_with(".parquet") {
+        let pairs = cf_scan::output::read_frames(p)?;
+        let frames: usize = pairs.iter().map(|q| q.samples.len()).sum();
+        println!(
+            "frame table {}: {} pairs, {frames} frames",
+            p.display(),
+            pairs.len()
+        );
+        return Ok(());
+    }
+    let r = pair_table::read(p, None, None, &Default::default())?;
+    println!(
+        "pair table {} [{}]: {} Hz, {} pairs of >= 20 s, {} frames at 5 Hz",
+        p.display(),
+        r.summary.layout,
+        r.summary.source_rate_hz,
+        r.summary.pairs,
+        r.summary.frames
+    );
+    for n in &r.summary.notes {
+        println!("  {n}");
+    }
+    Ok(())
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let mut failed = 0;
+    for p in &a.inputs {
+        if let Err(e) = inspect_one(p) {
+            eprintln!("cf-scan: error: {e}");
+            failed += 1;
+        }
+    }
+    if failed > 0 {
+        return Err(Error::Usage(format!(
+            "{failed} of {} inputs failed",
+            a.inputs.len()
+        )));
+    }
+    Ok(())
+}

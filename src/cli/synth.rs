@@ -1,0 +1,59 @@
+//! `cf-scan synth`
+
+use std::path::PathBuf;
+
+use cf_scan::Result;
+use cf_scan::synth::{SynthOptions, generate};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Output directory (a highD-style data/ directory).
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of recordings.
+    #[arg(long, default_value_t = 1)]
+    recordings: usize,
+    /// Minutes per recording (highD recordings are about 15).
+    #[arg(long, default_value_t = 15.0)]
+    minutes: f64,
+    /// Random seed; the same seed gives the same files.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Lanes per carriageway.
+    #[arg(long, default_value_t = 3)]
+    lanes: usize,
+}
+
+pub fn run(a: Args, quiet: bool) -> Result<()> {
+    let opts = SynthOptions {
+        recordings: a.recordings,
+        minutes: a.minutes,
+        seed: a.seed,
+        lanes: a.lanes,
+    };
+    let pb = super::progress(quiet, a.recordings as u64, "recordings");
+    let recs = generate(&a.out, &opts, |i| pb.set_position(i as u64))?;
+    pb.finish_and_clear();
+    for r in &recs {
+        let modes: Vec<String> = r
+            .mode_frames
+            .iter()
+            .map(|(m, n)| format!("{m} {n}"))
+            .collect();
+        println!(
+            "recording {}: {} vehicles, {} track rows ({}), ground truth frames: {}",
+            r.number,
+            r.vehicles,
+            r.rows,
+            r.tracks.display(),
+            modes.join(", ")
+        );
+    }
+    println!(
+        "wrote {} recording(s) to {}; next: cf-scan pairs {} --out frames.parquet",
+        recs.len(),
+        a.out.display(),
+        a.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,181 @@
+//! CSV reading through polars with an explicit schema, and column extraction with errors that
+//! name the file, the column and the row.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use polars::prelude::{CsvReadOptions, DataFrame, DataType, Field, Schema, SerReader};
+
+use crate::{Error, Result};
+
+/// The type a column is read as.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Kind {
+    F64,
+    I64,
+    Str,
+}
+
+/// Reads the header line of a CSV file (names trimmed, quotes and a UTF-8 BOM removed).
+pub(crate) fn read_header(path: &Path) -> Result<Vec<String>> {
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut line = String::new();
+    let n = BufReader::new(file)
+        .read_line(&mut line)
+        .map_err(|e| Error::io(path, e))?;
+    if n == 0 || line.trim().is_empty() {
+        return Err(Error::input(path, "the file is empty (no header line)"));
+    }
+    let line = line
+        .trim_start_matches('\u{feff}')
+        .trim_end_matches(['\r', '\n']);
+    Ok(line
+        .split(',')
+        .map(|s| s.trim().trim_matches('"').to_string())
+        .collect())
+}
+
+/// Checks that `header` is exactly `expected` (names and order) and says what differs if not.
+pub(crate) fn expect_header(path: &Path, header: &[String], expected: &[&str]) -> Result<()> {
+    if header
+        .iter()
+        .map(String::as_str)
+        .eq(expected.iter().copied())
+    {
+        return Ok(());
+    }
+    let missing: Vec<&str> = expected
+        .iter()
+        .copied()
+        .filter(|e| !header.iter().any(|h| h == e))
+        .collect();
+    let extra: Vec<&str> = header
+        .iter()
+        .map(String::as_str)
+        .filter(|h| !expected.contains(h))
+        .collect();
+    let msg = if !missing.is_empty() {
+        format!(
+            "missing column(s) {}; expected the official columns {}",
+            quote_list(&missing),
+            expected.join(",")
+        )
+    } else if !extra.is_empty() {
+        format!("unexpected column(s) {}", quote_list(&extra))
+    } else {
+        format!(
+            "columns are not in the official order; expected {}",
+            expected.join(",")
+        )
+    };
+    Err(Error::input(path, msg))
+}
+
+fn quote_list(names: &[&str]) -> String {
+    names
+        .iter()
+        .map(|n| format!("`{n}`"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// A CSV file read into memory with known column types.
+pub(crate) struct CsvTable {
+    pub path: PathBuf,
+    pub df: DataFrame,
+}
+
+impl CsvTable {
+    /// Reads `path`, whose header is `header`, with the given type per column. Columns not in
+    /// `kinds` are read as strings; `project` limits which columns are materialised.
+    pub fn read(
+        path: &Path,
+        header: &[String],
+        kind_of: impl Fn(&str) -> Kind,
+        project: Option<&[String]>,
+    ) -> Result<CsvTable> {
+        let schema: Schema = header
+            .iter()
+            .map(|name| {
+                let dt = match kind_of(name) {
+                    Kind::F64 => DataType::Float64,
+                    Kind::I64 => DataType::Int64,
+                    Kind::Str => DataType::String,
+                };
+                Field::new(name.as_str().into(), dt)
+            })
+            .collect();
+        let mut opts = CsvReadOptions::default()
+            .with_has_header(true)
+            .with_schema(Some(Arc::new(schema)));
+        if let Some(cols) = project {
+            opts = opts.with_columns(Some(cols.iter().map(|c| c.as_str().into()).collect()));
+        }
+        let df = opts
+            .try_into_reader_with_file_path(Some(path.to_path_buf()))
+            .and_then(|r| r.finish())
+            .map_err(|e| Error::input(path, format!("cannot parse CSV: {e}")))?;
+        Ok(CsvTable {
+            path: path.to_path_buf(),
+            df,
+        })
+    }
+
+    pub fn rows(&self) -> usize {
+        self.df.height()
+    }
+
+    fn column(&self, name: &str) -> Result<&polars::prelude::Column> {
+        self.df
+            .column(name)
+            .map_err(|_| Error::input(&self.path, format!("missing column `{name}`")))
+    }
+
+    fn null_error(&self, name: &str, row: usize) -> Error {
+        // Row numbers as a user sees them in an editor: the header is line 1.
+        Error::input(
+            &self.path,
+            format!(
+                "empty or missing value in column `{name}` at line {}",
+                row + 2
+            ),
+        )
+    }
+
+    /// A float column without nulls.
+    pub fn f64(&self, name: &str) -> Result<Vec<f64>> {
+        let ca = self
+            .column(name)?
+            .f64()
+            .map_err(|e| Error::input(&self.path, format!("column `{name}`: {e}")))?;
+        ca.iter()
+            .enumerate()
+            .map(|(i, v)| v.ok_or_else(|| self.null_error(name, i)))
+            .collect()
+    }
+
+    /// An integer column without nulls.
+    pub fn i64(&self, name: &str) -> Result<Vec<i64>> {
+        let ca = self
+            .column(name)?
+            .i64()
+            .map_err(|e| Error::input(&self.path, format!("column `{name}`: {e}")))?;
+        ca.iter()
+            .enumerate()
+            .map(|(i, v)| v.ok_or_else(|| self.null_error(name, i)))
+            .collect()
+    }
+
+    /// A string column; empty cells become empty strings.
+    pub fn str(&self, name: &str) -> Result<Vec<String>> {
+        let ca = self
+            .column(name)?
+            .str()
+            .map_err(|e| Error::input(&self.path, format!("column `{name}`: {e}")))?;
+        Ok(ca
+            .iter()
+            .map(|v| v.unwrap_or_default().to_string())
+            .collect())
+    }
+}

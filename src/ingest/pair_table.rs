@@ -1,0 +1,750 @@
+//! Processed car-following pair tables (CSV): one long table with a pair-id column, or one pair
+//! per file. Two public layouts are recognised from their headers; any other layout takes a
+//! column mapping (`schemas/pair-table-mapping.md`).
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use super::csv::{CsvTable, Kind, read_header};
+use crate::pairs::highd::ExtractOptions;
+use crate::pairs::{Pair, Samples, SourceSummary};
+use crate::{Error, Result};
+
+/// Where the position columns of a table sit on each vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PositionRef {
+    /// x is the front bumper: gap = x_leader − x_follower − leader_length (NGSIM convention).
+    #[default]
+    Front,
+    /// x is the rear bumper: gap = x_leader − x_follower − follower_length (highD convention).
+    Rear,
+}
+
+/// Length unit of a table's positions, lengths, speeds and accelerations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LengthUnit {
+    /// Metres (m, m/s, m/s²).
+    #[default]
+    M,
+    /// International feet (ft, ft/s, ft/s²), converted with 1 ft = 0.3048 m.
+    Ft,
+}
+
+impl LengthUnit {
+    /// Metres per unit.
+    pub fn to_m(self) -> f64 {
+        match self {
+            LengthUnit::M => 1.0,
+            LengthUnit::Ft => 0.3048,
+        }
+    }
+}
+
+/// The canonical fields a mapping can name, in documentation order.
+pub const FIELDS: [&str; 16] = [
+    "pair",
+    "recording",
+    "follower_id",
+    "leader_id",
+    "t",
+    "frame",
+    "x_follower",
+    "v_follower",
+    "a_follower",
+    "x_leader",
+    "v_leader",
+    "a_leader",
+    "follower_length",
+    "leader_length",
+    "spacing",
+    "dv",
+];
+
+/// Which source column holds each canonical field, plus the table's conventions.
+#[derive(Debug, Clone, Default, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ColumnMap {
+    /// Canonical field (see [`FIELDS`], plus `lane`) → source column name.
+    pub columns: HashMap<String, String>,
+    /// Rate of the `frame` column when there is no `t` column, Hz.
+    #[serde(default)]
+    pub frame_rate_hz: Option<f64>,
+    #[serde(default)]
+    pub position_ref: PositionRef,
+    #[serde(default)]
+    pub length_unit: LengthUnit,
+}
+
+impl ColumnMap {
+    fn col(&self, field: &str) -> Option<&str> {
+        self.columns.get(field).map(String::as_str)
+    }
+
+    /// Reads a mapping file (JSON, see `schemas/pair-table-mapping.md`).
+    pub fn from_file(path: &Path) -> Result<ColumnMap> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let m: ColumnMap = serde_json::from_str(&text)
+            .map_err(|e| Error::input(path, format!("not a valid mapping file: {e}")))?;
+        m.validate().map_err(|msg| Error::input(path, msg))?;
+        Ok(m)
+    }
+
+    /// Checks that the fields are known and the required ones are present.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        for k in self.columns.keys() {
+            if !FIELDS.contains(&k.as_str()) && k != "lane" {
+                return Err(format!(
+                    "unknown field `{k}` in the column mapping (known: {}, lane)",
+                    FIELDS.join(", ")
+                ));
+            }
+        }
+        for req in ["v_follower", "v_leader", "a_follower"] {
+            if self.col(req).is_none() {
+                return Err(format!("the column mapping needs `{req}`"));
+            }
+        }
+        if self.col("t").is_none() && (self.col("frame").is_none() || self.frame_rate_hz.is_none())
+        {
+            return Err("the column mapping needs `t` (s), or `frame` with `frame_rate_hz`".into());
+        }
+        let positions = self.col("x_follower").is_some() && self.col("x_leader").is_some();
+        if self.col("spacing").is_none() && !positions {
+            return Err(
+                "the column mapping needs `spacing`, or `x_follower` and `x_leader`".into(),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Known layouts, recognised from the header.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Layout {
+    /// The highD pair cache of the Bayesian-IDM repository as a long CSV (5 Hz, 25 Hz frames).
+    HighdPairsLong,
+    /// One pair per file, `t,x_follower,v_follower,a_follower,x_leader,v_leader,a_leader,
+    /// leader_length,spacing,dv` (NGSIM / OpenACC extracts).
+    PairPerFile,
+    /// Given by a user mapping.
+    Mapped,
+}
+
+impl Layout {
+    pub fn name(self) -> &'static str {
+        match self {
+            Layout::HighdPairsLong => "highd-pairs-long",
+            Layout::PairPerFile => "pair-per-file",
+            Layout::Mapped => "mapped",
+        }
+    }
+}
+
+const HIGHD_LONG: [&str; 14] = [
+    "recording",
+    "pair_No",
+    "id_Foll",
+    "frame",
+    "precedingId",
+    "xFoll",
+    "vFoll",
+    "aFoll",
+    "lenFoll",
+    "xLeader",
+    "vLeader",
+    "aLeader",
+    "dv",
+    "s",
+];
+const PER_FILE: [&str; 10] = [
+    "t",
+    "x_follower",
+    "v_follower",
+    "a_follower",
+    "x_leader",
+    "v_leader",
+    "a_leader",
+    "leader_length",
+    "spacing",
+    "dv",
+];
+
+/// Recognises a known layout from the header, with its column mapping.
+pub fn detect(header: &[String]) -> Option<(Layout, ColumnMap)> {
+    let has = |names: &[&str]| names.iter().all(|n| header.iter().any(|h| h == n));
+    let map = |pairs: &[(&str, &str)]| -> HashMap<String, String> {
+        pairs
+            .iter()
+            .map(|(a, b)| (a.to_string(), b.to_string()))
+            .collect()
+    };
+    if has(&HIGHD_LONG) {
+        let columns = map(&[
+            ("pair", "pair_No"),
+            ("recording", "recording"),
+            ("follower_id", "id_Foll"),
+            ("leader_id", "precedingId"),
+            ("frame", "frame"),
+            ("x_follower", "xFoll"),
+            ("v_follower", "vFoll"),
+            ("a_follower", "aFoll"),
+            ("follower_length", "lenFoll"),
+            ("x_leader", "xLeader"),
+            ("v_leader", "vLeader"),
+            ("a_leader", "aLeader"),
+            ("dv", "dv"),
+            ("spacing", "s"),
+        ]);
+        return Some((
+            Layout::HighdPairsLong,
+            ColumnMap {
+                columns,
+                frame_rate_hz: Some(25.0),
+                position_ref: PositionRef::Rear,
+                length_unit: LengthUnit::M,
+            },
+        ));
+    }
+    if has(&PER_FILE) {
+        let columns = PER_FILE
+            .iter()
+            .map(|c| (c.to_string(), c.to_string()))
+            .collect();
+        return Some((
+            Layout::PairPerFile,
+            ColumnMap {
+                columns,
+                frame_rate_hz: None,
+                position_ref: PositionRef::Front,
+                length_unit: LengthUnit::M,
+            },
+        ));
+    }
+    None
+}
+
+/// Whether `header` looks like a pair table this module can read without a mapping.
+pub fn is_known_layout(header: &[String]) -> bool {
+    detect(header).is_some()
+}
+
+/// Agreement of a file's own column with the value derived by cf-scan.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ColumnCheck {
+    /// The file's column (canonical name).
+    pub column: String,
+    /// What it was compared with.
+    pub derived_from: String,
+    pub samples: usize,
+    /// Largest absolute difference, in SI units.
+    pub max_abs_diff: f64,
+    pub mean_abs_diff: f64,
+    /// Samples whose difference exceeds the tolerance.
+    pub over_tolerance: usize,
+    /// Tolerance used, SI units.
+    pub tolerance: f64,
+}
+
+impl ColumnCheck {
+    fn new(column: &str, derived_from: &str, tol: f64) -> Self {
+        ColumnCheck {
+            column: column.into(),
+            derived_from: derived_from.into(),
+            samples: 0,
+            max_abs_diff: 0.0,
+            mean_abs_diff: 0.0,
+            over_tolerance: 0,
+            tolerance: tol,
+        }
+    }
+    fn add(&mut self, file: f64, derived: f64) {
+        let d = (file - derived).abs();
+        if !d.is_finite() {
+            return;
+        }
+        self.samples += 1;
+        self.max_abs_diff = self.max_abs_diff.max(d);
+        self.mean_abs_diff += d;
+        if d > self.tolerance {
+            self.over_tolerance += 1;
+        }
+    }
+    fn finish(&mut self) {
+        if self.samples > 0 {
+            self.mean_abs_diff /= self.samples as f64;
+        }
+    }
+    fn note(&self) -> String {
+        format!(
+            "{} vs {}: max |diff| {:.3e}, mean {:.3e}, {} of {} samples over {}",
+            self.column,
+            self.derived_from,
+            self.max_abs_diff,
+            self.mean_abs_diff,
+            self.over_tolerance,
+            self.samples,
+            self.tolerance
+        )
+    }
+}
+
+/// Tolerances of the consistency checks: m/s for dv, m for spacing.
+pub const DV_TOLERANCE: f64 = 0.01;
+pub const SPACING_TOLERANCE: f64 = 0.05;
+
+/// Everything read from one pair table.
+#[derive(Debug, Clone)]
+pub struct PairTableResult {
+    pub pairs: Vec<Pair>,
+    pub summary: SourceSummary,
+    pub checks: Vec<ColumnCheck>,
+}
+
+/// One source series of a pair, in SI units, before splitting and resampling.
+struct Series {
+    key: String,
+    recording: String,
+    follower_id: Option<i64>,
+    leader_id: Option<i64>,
+    len_foll: Option<f64>,
+    len_lead: Option<f64>,
+    rows: Vec<usize>,
+}
+
+fn parse_id(s: &str) -> Option<i64> {
+    let s = s.trim();
+    s.parse::<i64>().ok().or_else(|| {
+        s.parse::<f64>()
+            .ok()
+            .filter(|v| v.fract() == 0.0)
+            .map(|v| v as i64)
+    })
+}
+
+/// Reads a pair table. `map` overrides layout detection, `length_unit` the unit of the mapping
+/// or layout.
+pub fn read(
+    path: &Path,
+    map: Option<&ColumnMap>,
+    length_unit: Option<LengthUnit>,
+    opts: &ExtractOptions,
+) -> Result<PairTableResult> {
+    let header = read_header(path)?;
+    let (layout, mut map) = match map {
+        Some(m) => (Layout::Mapped, m.clone()),
+        None => detect(&header).ok_or_else(|| {
+            Error::input(
+                path,
+                format!(
+                    "unrecognised pair-table layout (columns: {}); give a column mapping with \
+                     --map FIELD=COLUMN or --mapping FILE (see schemas/pair-table-mapping.md)",
+                    header.join(",")
+                ),
+            )
+        })?,
+    };
+    if let Some(u) = length_unit {
+        map.length_unit = u;
+    }
+    map.validate().map_err(|m| Error::input(path, m))?;
+    for (field, col) in &map.columns {
+        if !header.iter().any(|h| h == col) {
+            return Err(Error::input(
+                path,
+                format!("missing column `{col}` (mapped to {field})"),
+            ));
+        }
+    }
+    let str_fields = ["pair", "recording", "follower_id", "leader_id"];
+    let kind_of = |c: &str| {
+        let field = map
+            .columns
+            .iter()
+            .find(|(_, v)| v.as_str() == c)
+            .map(|(k, _)| k.as_str());
+        match field {
+            Some(f) if str_fields.contains(&f) => Kind::Str,
+            Some("lane") => Kind::Str,
+            Some(_) => Kind::F64,
+            None => Kind::Str,
+        }
+    };
+    let mut project: Vec<String> = map.columns.values().cloned().collect();
+    project.sort();
+    project.dedup();
+    let table = CsvTable::read(path, &header, kind_of, Some(&project))?;
+    if table.rows() == 0 {
+        return Err(Error::input(path, "the table has a header but no rows"));
+    }
+    let unit = map.length_unit.to_m();
+    let num = |field: &str, scale: f64| -> Result<Option<Vec<f64>>> {
+        match map.col(field) {
+            None => Ok(None),
+            Some(c) => Ok(Some(table.f64(c)?.into_iter().map(|v| v * scale).collect())),
+        }
+    };
+    let opt_num = |field: &str, scale: f64| -> Result<Option<Vec<Option<f64>>>> {
+        match map.col(field) {
+            None => Ok(None),
+            Some(c) => {
+                let ca = table
+                    .df
+                    .column(c)
+                    .and_then(|s| s.f64().cloned())
+                    .map_err(|e| Error::input(path, format!("column `{c}`: {e}")))?;
+                Ok(Some(ca.iter().map(|v| v.map(|x| x * scale)).collect()))
+            }
+        }
+    };
+    let strs = |field: &str| -> Result<Option<Vec<String>>> {
+        map.col(field).map(|c| table.str(c)).transpose()
+    };
+    let t: Vec<f64> = match (num("t", 1.0)?, num("frame", 1.0)?) {
+        (Some(t), _) => t,
+        (None, Some(f)) => {
+            let fr = map.frame_rate_hz.expect("validated");
+            f.into_iter().map(|x| x / fr).collect()
+        }
+        (None, None) => unreachable!("validated"),
+    };
+    let frame_col = num("frame", 1.0)?;
+    let v_f = num("v_follower", unit)?.expect("validated");
+    let a_f = num("a_follower", unit)?.expect("validated");
+    let v_l = num("v_leader", unit)?.expect("validated");
+    let a_l = opt_num("a_leader", unit)?;
+    let x_f = num("x_follower", unit)?;
+    let x_l = num("x_leader", unit)?;
+    let len_f = num("follower_length", unit)?;
+    let len_l = num("leader_length", unit)?;
+    let spacing = num("spacing", unit)?;
+    let dv_file = num("dv", unit)?;
+    let lane = strs("lane")?;
+    let keys = strs("pair")?;
+    let recs = strs("recording")?;
+    let fids = strs("follower_id")?;
+    let lids = strs("leader_id")?;
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default();
+
+    // Group rows into series by pair key, in order of first appearance.
+    let n = table.rows();
+    let mut series: Vec<Series> = Vec::new();
+    let mut index: HashMap<String, usize> = HashMap::new();
+    for i in 0..n {
+        let key = keys.as_ref().map(|k| k[i].clone()).unwrap_or_default();
+        let j = *index.entry(key.clone()).or_insert_with(|| {
+            series.push(Series {
+                key,
+                recording: recs
+                    .as_ref()
+                    .map(|r| r[i].clone())
+                    .unwrap_or_else(|| stem.clone()),
+                follower_id: fids.as_ref().and_then(|f| parse_id(&f[i])),
+                leader_id: lids.as_ref().and_then(|l| parse_id(&l[i])),
+                len_foll: len_f.as_ref().map(|v| v[i]),
+                len_lead: len_l.as_ref().map(|v| v[i]),
+                rows: Vec::new(),
+            });
+            series.len() - 1
+        });
+        series[j].rows.push(i);
+    }
+
+    let mut summary = SourceSummary {
+        source: path.display().to_string(),
+        recording: if series.len() == 1 {
+            series[0].recording.clone()
+        } else {
+            recs.as_ref()
+                .map(|r| {
+                    let mut u: Vec<&String> = r.iter().collect();
+                    u.sort();
+                    u.dedup();
+                    u.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(",")
+                })
+                .unwrap_or_else(|| stem.clone())
+        },
+        layout: layout.name().into(),
+        ..Default::default()
+    };
+    summary.declare(&["too_short"]);
+
+    // Source rate from the median time step over the whole file.
+    let mut dts: Vec<f64> = Vec::new();
+    for s in &series {
+        for w in s.rows.windows(2) {
+            let dt = t[w[1]] - t[w[0]];
+            if dt.is_nan() || dt <= 0.0 {
+                return Err(Error::input(
+                    path,
+                    format!(
+                        "time column is not increasing at line {} (pair `{}`: {} then {})",
+                        w[1] + 2,
+                        s.key,
+                        t[w[0]],
+                        t[w[1]]
+                    ),
+                ));
+            }
+            dts.push(dt);
+        }
+    }
+    if dts.is_empty() {
+        return Err(Error::input(
+            path,
+            "every pair has a single sample; no rate can be detected",
+        ));
+    }
+    dts.sort_by(f64::total_cmp);
+    let dt_src = dts[dts.len() / 2];
+    let src_rate = 1.0 / dt_src;
+    summary.source_rate_hz = (src_rate * 1000.0).round() / 1000.0;
+    let ratio = src_rate / opts.rate_hz;
+    let stride =
+        if (ratio - ratio.round()).abs() < 0.01 * ratio.round().max(1.0) && ratio.round() >= 1.0 {
+            Some(ratio.round() as usize)
+        } else if ratio > 1.0 {
+            summary.notes.push(format!(
+                "source rate {src_rate:.3} Hz is not a multiple of {} Hz: linear interpolation",
+                opts.rate_hz
+            ));
+            None
+        } else {
+            return Err(Error::input(
+                path,
+                format!(
+                    "source rate {src_rate:.3} Hz is below the output rate {} Hz (no upsampling)",
+                    opts.rate_hz
+                ),
+            ));
+        };
+
+    // Consistency of the file's own dv and spacing with speeds and positions.
+    let derived_gap = |i: usize| -> Option<f64> {
+        let (xf, xl) = (x_f.as_ref()?[i], x_l.as_ref()?[i]);
+        let len = match map.position_ref {
+            PositionRef::Front => len_l.as_ref().map_or(0.0, |v| v[i]),
+            PositionRef::Rear => len_f.as_ref().map_or(0.0, |v| v[i]),
+        };
+        Some(xl - xf - len)
+    };
+    let mut checks = Vec::new();
+    if let Some(dvf) = &dv_file {
+        let mut c = ColumnCheck::new("dv", "v_follower - v_leader", DV_TOLERANCE);
+        let mut opposite = ColumnCheck::new("dv", "v_leader - v_follower", DV_TOLERANCE);
+        for i in 0..n {
+            c.add(dvf[i], v_f[i] - v_l[i]);
+            opposite.add(dvf[i], v_l[i] - v_f[i]);
+        }
+        c.finish();
+        opposite.finish();
+        if c.over_tolerance > 0 && opposite.over_tolerance < c.over_tolerance / 10 {
+            summary.notes.push(
+                "the file's dv is v_leader - v_follower (opposite sign); cf-scan uses dv = v_follower - v_leader".into(),
+            );
+        }
+        summary.notes.push(c.note());
+        checks.push(c);
+    }
+    let positions = x_f.is_some() && x_l.is_some();
+    if let (Some(sp), true) = (&spacing, positions) {
+        let what = match map.position_ref {
+            PositionRef::Front => "x_leader - x_follower - leader_length",
+            PositionRef::Rear => "x_leader - x_follower - follower_length",
+        };
+        let mut c = ColumnCheck::new("spacing", what, SPACING_TOLERANCE);
+        for (i, &s) in sp.iter().enumerate() {
+            if let Some(g) = derived_gap(i) {
+                c.add(s, g);
+            }
+        }
+        c.finish();
+        summary.notes.push(c.note());
+        checks.push(c);
+    }
+    if spacing.is_some() {
+        summary
+            .notes
+            .push("gap taken from the file's spacing column".into());
+    } else {
+        summary
+            .notes
+            .push("gap derived from positions and lengths".into());
+    }
+    if map.length_unit == LengthUnit::Ft {
+        summary
+            .notes
+            .push("converted from feet (1 ft = 0.3048 m)".into());
+    }
+
+    let gap_of = |i: usize| -> f64 {
+        match &spacing {
+            Some(s) => s[i],
+            None => derived_gap(i).expect("validated: positions present"),
+        }
+    };
+    let mut dropped_non_finite = 0usize;
+    let mut dropped_gap = 0usize;
+    let mut splits_time = 0usize;
+    let min_src = (opts.min_duration_s * src_rate).round().max(1.0) as usize;
+    let mut pairs = Vec::new();
+    for s in &series {
+        // Split into runs of valid samples without time gaps.
+        let mut runs: Vec<Vec<usize>> = Vec::new();
+        let mut cur: Vec<usize> = Vec::new();
+        for &i in &s.rows {
+            let finite = [t[i], v_f[i], a_f[i], v_l[i], gap_of(i)]
+                .iter()
+                .all(|v| v.is_finite())
+                && a_l.as_ref().is_none_or(|a| a[i].is_none_or(f64::is_finite));
+            let ok = finite && gap_of(i) > 0.0;
+            if !finite {
+                dropped_non_finite += 1;
+            } else if !ok {
+                dropped_gap += 1;
+            }
+            let gap_in_time = cur.last().is_some_and(|&p| t[i] - t[p] > 1.5 * dt_src);
+            if (!ok || gap_in_time) && !cur.is_empty() {
+                if ok {
+                    splits_time += 1;
+                }
+                runs.push(std::mem::take(&mut cur));
+            }
+            if ok {
+                cur.push(i);
+            }
+        }
+        if !cur.is_empty() {
+            runs.push(cur);
+        }
+        for (k, run) in runs.into_iter().enumerate() {
+            summary.candidates += 1;
+            if run.len() < min_src {
+                summary.remove("too_short");
+                continue;
+            }
+            let samples = resample(
+                &run,
+                stride,
+                opts.rate_hz,
+                &t,
+                |i, out: &mut Samples, w: Option<(usize, f64)>| {
+                    let lerp = |v: &[f64]| match w {
+                        None => v[i],
+                        Some((j, f)) => v[i] + f * (v[j] - v[i]),
+                    };
+                    out.frame
+                        .push(frame_col.as_ref().map_or(i as i64, |f| f[i] as i64));
+                    let vf = lerp(&v_f);
+                    let vl = lerp(&v_l);
+                    out.v_foll.push(vf);
+                    out.a_foll.push(lerp(&a_f));
+                    out.v_lead.push(vl);
+                    out.a_lead.push(a_l.as_ref().and_then(|a| match w {
+                        None => a[i],
+                        Some((j, f)) => Some(a[i]? + f * (a[j]? - a[i]?)),
+                    }));
+                    out.dv.push(vf - vl);
+                    let g = match w {
+                        None => gap_of(i),
+                        Some((j, f)) => gap_of(i) + f * (gap_of(j) - gap_of(i)),
+                    };
+                    out.gap.push(g);
+                    out.lane.push(lane.as_ref().and_then(|l| parse_id(&l[i])));
+                },
+            );
+            let pair_id = match layout {
+                Layout::HighdPairsLong => format!(
+                    "highd:{}:f{}-l{}:{k}",
+                    s.recording,
+                    s.follower_id.map_or("?".into(), |v| v.to_string()),
+                    s.leader_id.map_or("?".into(), |v| v.to_string())
+                ),
+                _ if keys.is_some() => format!("{stem}:{}:{k}", s.key),
+                _ => format!("{stem}:{k}"),
+            };
+            pairs.push(Pair {
+                pair_id,
+                source: path.display().to_string(),
+                recording: s.recording.clone(),
+                follower_id: s.follower_id,
+                leader_id: s.leader_id,
+                len_foll: s.len_foll,
+                len_lead: s.len_lead,
+                samples,
+            });
+        }
+    }
+    if dropped_non_finite > 0 {
+        summary.notes.push(format!(
+            "{dropped_non_finite} samples with non-finite values dropped (pairs split there)"
+        ));
+    }
+    if dropped_gap > 0 {
+        summary.notes.push(format!(
+            "{dropped_gap} samples with gap <= 0 dropped (pairs split there)"
+        ));
+    }
+    if splits_time > 0 {
+        summary.notes.push(format!(
+            "{splits_time} pairs split at time gaps longer than 1.5 sample periods"
+        ));
+    }
+    summary.pairs = pairs.len();
+    summary.frames = pairs.iter().map(|p| p.samples.len()).sum();
+    Ok(PairTableResult {
+        pairs,
+        summary,
+        checks,
+    })
+}
+
+/// Resamples one run of source rows: exact striding when `stride` is given, otherwise linear
+/// interpolation onto a grid of `rate_hz` from the first sample. `push(i, out, w)` appends the
+/// values at source row `i`, or between `i` and `w.0` with weight `w.1`.
+fn resample(
+    run: &[usize],
+    stride: Option<usize>,
+    rate_hz: f64,
+    t: &[f64],
+    mut push: impl FnMut(usize, &mut Samples, Option<(usize, f64)>),
+) -> Samples {
+    let mut out = Samples::default();
+    match stride {
+        Some(s) => {
+            for &i in run.iter().step_by(s) {
+                out.t_s.push(t[i]);
+                push(i, &mut out, None);
+            }
+        }
+        None => {
+            let t0 = t[run[0]];
+            let t_end = t[*run.last().expect("non-empty run")];
+            let mut j = 0;
+            let mut k = 0usize;
+            loop {
+                let tk = t0 + k as f64 / rate_hz;
+                if tk > t_end + 1e-9 {
+                    break;
+                }
+                while j + 1 < run.len() && t[run[j + 1]] <= tk {
+                    j += 1;
+                }
+                let i = run[j];
+                out.t_s.push(tk);
+                if j + 1 < run.len() && tk > t[i] {
+                    let n = run[j + 1];
+                    push(i, &mut out, Some((n, (tk - t[i]) / (t[n] - t[i]))));
+                } else {
+                    push(i, &mut out, None);
+                }
+                k += 1;
+            }
+        }
+    }
+    out
+}

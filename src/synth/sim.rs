@@ -1,0 +1,524 @@
+//! The traffic simulation behind the synthetic highD recordings: one carriageway of a long road,
+//! several lanes, cars and trucks, a downstream bottleneck that makes stop-and-go waves in
+//! congested phases, lane changes, hard-braking leaders, and drivers who switch between
+//! reacting to their leader (IDM, short headway) and drifting at their own pace until the gap
+//! forces a reaction.
+//!
+//! Written by hand: no Rust crate simulates microscopic traffic with per-driver behaviour modes
+//! and ground truth, which is the point of the generator.
+
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+
+/// Simulation step, s (highD's 25 Hz).
+pub const DT: f64 = 0.04;
+
+/// What a driver is doing, as recorded in the ground truth.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Car-following: the acceleration is the IDM response to the leader (short headway).
+    Reacting,
+    /// Own pace: the acceleration ignores the leader (until the gap forces a reaction).
+    Drifting,
+    /// A spontaneous hard-braking manoeuvre, not caused by the leader.
+    Braking,
+    /// No leader close enough to interact with.
+    Free,
+}
+
+impl Mode {
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Reacting => "reacting",
+            Mode::Drifting => "drifting",
+            Mode::Braking => "braking",
+            Mode::Free => "free",
+        }
+    }
+}
+
+/// A driver-vehicle unit.
+#[derive(Debug, Clone)]
+pub struct Vehicle {
+    /// Simulation-wide key (not the highD id, which is given when it becomes visible).
+    pub key: usize,
+    pub truck: bool,
+    /// Length, m (2 decimals, as highD writes it).
+    pub length: f64,
+    /// Width, m.
+    pub width: f64,
+    /// Front bumper position along the road, m.
+    pub s: f64,
+    /// Speed, m/s.
+    pub v: f64,
+    /// Acceleration applied in the last step, m/s².
+    pub a: f64,
+    /// Lane index, 0 = rightmost.
+    pub lane: usize,
+    /// Lateral position in lane units (lane index + fraction during a change).
+    pub lat: f64,
+    // IDM parameters.
+    v0: f64,
+    t_headway: f64,
+    s0: f64,
+    a_max: f64,
+    b: f64,
+    // Mode state.
+    pub mode: Mode,
+    drifting: bool,
+    mode_time: f64,
+    drift_a: f64,
+    drift_v: f64,
+    brake_left: f64,
+    brake_a: f64,
+    lc_target: Option<usize>,
+    lc_time: f64,
+    lc_cooldown: f64,
+    pub lane_changes: u32,
+    /// Leader key and gap at the last step (dynamic leader, visible or not).
+    pub leader: Option<(usize, f64)>,
+}
+
+/// Traffic state over time for one carriageway.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// Congested phases as (start, end) in s of recording time.
+    pub congested: Vec<(f64, f64)>,
+    /// Inflow per lane in free flow and in congested phases, veh/s.
+    pub inflow_free: f64,
+    pub inflow_congested: f64,
+    /// Period of the bottleneck's speed oscillation, s.
+    pub wave_period: f64,
+}
+
+impl Scenario {
+    fn congested_at(&self, t: f64) -> bool {
+        self.congested.iter().any(|&(a, b)| t >= a && t < b)
+    }
+}
+
+/// Road geometry, m along the road.
+#[derive(Debug, Clone, Copy)]
+pub struct Geometry {
+    pub road_len: f64,
+    pub section_start: f64,
+    pub section_len: f64,
+    pub zone_start: f64,
+    pub lanes: usize,
+}
+
+/// One carriageway being simulated.
+pub struct Carriageway {
+    pub geo: Geometry,
+    pub scenario: Scenario,
+    pub vehicles: Vec<Vehicle>,
+    rng: Xoshiro256PlusPlus,
+    next_key: usize,
+    next_arrival: Vec<f64>,
+    /// Per lane, indices into `vehicles` sorted by position (rearmost first).
+    order: Vec<Vec<usize>>,
+}
+
+fn idm(v: f64, v0: f64, gap: Option<(f64, f64)>, t: f64, s0: f64, a: f64, b: f64) -> f64 {
+    // Above the desired speed (a bottleneck's lower limit) slow down comfortably, not at the
+    // unbounded rate of the plain IDM free term.
+    let free = (a * (1.0 - (v / v0.max(0.1)).powi(4))).max(-1.5);
+    match gap {
+        None => free,
+        Some((g, dv)) => {
+            let s_star = s0 + (v * t + v * dv / (2.0 * (a * b).sqrt())).max(0.0);
+            free - a * (s_star / g.max(0.1)).powi(2)
+        }
+    }
+}
+
+impl Carriageway {
+    pub fn new(geo: Geometry, scenario: Scenario, seed: u64) -> Self {
+        let lanes = geo.lanes;
+        Carriageway {
+            geo,
+            scenario,
+            vehicles: Vec::new(),
+            rng: Xoshiro256PlusPlus::seed_from_u64(seed),
+            next_key: 0,
+            next_arrival: vec![f64::NEG_INFINITY; lanes],
+            order: vec![Vec::new(); lanes],
+        }
+    }
+
+    fn normal(&mut self) -> f64 {
+        self.rng.sample(StandardNormal)
+    }
+
+    fn new_vehicle(&mut self, lane: usize, truck: bool) -> Vehicle {
+        let r = &mut self.rng;
+        let (length, width, v0, a_max) = if truck {
+            (
+                (r.random_range(11.0..18.5f64) * 100.0).round() / 100.0,
+                (r.random_range(2.4..2.6f64) * 100.0).round() / 100.0,
+                r.random_range(22.0..26.0),
+                r.random_range(0.6..1.0),
+            )
+        } else {
+            (
+                (r.random_range(3.9..5.3f64) * 100.0).round() / 100.0,
+                (r.random_range(1.75..2.05f64) * 100.0).round() / 100.0,
+                r.random_range(27.0..34.0) + 3.0 * lane as f64,
+                r.random_range(1.0..2.0),
+            )
+        };
+        let key = self.next_key;
+        self.next_key += 1;
+        let drifting = r.random_bool(0.4);
+        Vehicle {
+            key,
+            truck,
+            length,
+            width,
+            s: 0.0,
+            v: 0.0,
+            a: 0.0,
+            lane,
+            lat: lane as f64,
+            v0,
+            t_headway: r.random_range(0.7..1.3),
+            s0: r.random_range(1.5..2.5),
+            a_max,
+            b: r.random_range(1.5..2.5),
+            mode: Mode::Free,
+            drifting,
+            mode_time: 0.0,
+            drift_a: 0.0,
+            drift_v: v0,
+            brake_left: 0.0,
+            brake_a: 0.0,
+            lc_target: None,
+            lc_time: 0.0,
+            lc_cooldown: 5.0,
+            lane_changes: 0,
+            leader: None,
+        }
+    }
+
+    fn resort(&mut self) {
+        for l in 0..self.geo.lanes {
+            self.order[l].clear();
+        }
+        for (i, v) in self.vehicles.iter().enumerate() {
+            self.order[v.lane].push(i);
+        }
+        let veh = &self.vehicles;
+        for o in &mut self.order {
+            o.sort_by(|&a, &b| veh[a].s.total_cmp(&veh[b].s));
+        }
+    }
+
+    /// The vehicle directly ahead of position `s` in `lane` (excluding `me`), by index.
+    fn ahead_of(&self, lane: usize, s: f64, me: Option<usize>) -> Option<usize> {
+        let o = &self.order[lane];
+        let k = o.partition_point(|&i| self.vehicles[i].s <= s);
+        o[k..].iter().copied().find(|&i| Some(i) != me)
+    }
+
+    /// The vehicle directly behind position `s` in `lane` (excluding `me`), by index.
+    fn behind_of(&self, lane: usize, s: f64, me: Option<usize>) -> Option<usize> {
+        let o = &self.order[lane];
+        let k = o.partition_point(|&i| self.vehicles[i].s < s);
+        o[..k].iter().rev().copied().find(|&i| Some(i) != me)
+    }
+
+    fn zone_speed(&self, t: f64) -> Option<f64> {
+        self.scenario.congested_at(t).then(|| {
+            let ph = 2.0 * std::f64::consts::PI * t / self.scenario.wave_period;
+            (14.0 + 8.0 * ph.sin()).max(0.5)
+        })
+    }
+
+    /// Advances the carriageway by one step at time `t` (s).
+    pub fn step(&mut self, t: f64) {
+        self.insert(t);
+        self.resort();
+        let zone_v = self.zone_speed(t);
+        let n = self.vehicles.len();
+        let mut accel = Vec::with_capacity(n);
+        // Random numbers are drawn in vehicle order, so results depend only on the seed.
+        for i in 0..n {
+            let lead = self.ahead_of(self.vehicles[i].lane, self.vehicles[i].s, Some(i));
+            let gap = lead.map(|j| {
+                let (me, l) = (&self.vehicles[i], &self.vehicles[j]);
+                (l.s - l.length - me.s, me.v - l.v, l.key)
+            });
+            let z1 = self.normal();
+            let u: f64 = self.rng.random();
+            let u2: f64 = self.rng.random();
+            let me = &mut self.vehicles[i];
+            me.leader = gap.map(|(g, _, k)| (k, g));
+            let v0 = match zone_v {
+                Some(zv) if me.s > self.geo.zone_start => me.v0.min(zv),
+                _ => me.v0,
+            };
+            let gd = gap.map(|(g, dv, _)| (g, dv));
+            let a_idm = idm(me.v, v0, gd, me.t_headway, me.s0, me.a_max, me.b);
+            let interacting =
+                gd.is_some_and(|(g, _)| g < 3.0 * (me.s0 + me.v * me.t_headway) + 10.0);
+            let ttc = gd.and_then(|(g, dv)| (dv > 0.0).then(|| g / dv));
+            me.mode_time += DT;
+            // Spontaneous hard braking (the leaders that brake now and then).
+            if me.brake_left <= 0.0 && me.v > 8.0 && u < DT / 240.0 {
+                me.brake_left = 1.0 + 1.5 * u2;
+                me.brake_a = -(3.5 + 2.5 * u2);
+            }
+            // Mode switches of the driver model.
+            let forced = gd.is_some_and(|(g, _)| g < me.s0 + 0.6 * me.v * me.t_headway)
+                || ttc.is_some_and(|x| x < 6.0)
+                || a_idm < -1.0;
+            if me.drifting {
+                if forced || (me.mode_time > 3.0 && u < DT / 12.0) {
+                    me.drifting = false;
+                    me.mode_time = 0.0;
+                }
+            } else if me.mode_time > 4.0
+                && !forced
+                && a_idm > -0.3
+                && ttc.is_none_or(|x| x > 12.0)
+                && u < DT / 9.0
+            {
+                me.drifting = true;
+                me.mode_time = 0.0;
+                me.drift_v = me.v.max(3.0);
+                me.drift_a = me.a.clamp(-0.3, 0.3);
+            }
+            let mut a = if me.drifting {
+                // Own pace: an Ornstein-Uhlenbeck acceleration around holding the drift speed.
+                let target = (0.08 * (me.drift_v.min(v0) - me.v)).clamp(-0.4, 0.4);
+                me.drift_a += (target - me.drift_a) / 2.5 * DT + 0.12 * DT.sqrt() * z1;
+                me.drift_a
+            } else {
+                a_idm + 0.04 * z1
+            };
+            if me.brake_left > 0.0 {
+                me.brake_left -= DT;
+                a = a.min(me.brake_a);
+                me.mode = Mode::Braking;
+            } else if !interacting {
+                me.mode = Mode::Free;
+            } else if me.drifting {
+                me.mode = Mode::Drifting;
+            } else {
+                me.mode = Mode::Reacting;
+            }
+            if gd.is_some_and(|(g, _)| g < 1.0) {
+                a = -9.0;
+            }
+            accel.push(a.clamp(-9.0, 3.0));
+        }
+        for (i, &a) in accel.iter().enumerate() {
+            let me = &mut self.vehicles[i];
+            let v_new = (me.v + a * DT).max(0.0);
+            me.a = (v_new - me.v) / DT;
+            me.s += 0.5 * (me.v + v_new) * DT;
+            me.v = v_new;
+        }
+        // Never overlap the leader (rare: an emergency the model could not brake for).
+        self.resort();
+        for l in 0..self.geo.lanes {
+            for w in (1..self.order[l].len()).rev() {
+                let (fi, li) = (self.order[l][w - 1], self.order[l][w]);
+                let limit = self.vehicles[li].s - self.vehicles[li].length - 0.3;
+                if self.vehicles[fi].s > limit {
+                    let vl = self.vehicles[li].v;
+                    let f = &mut self.vehicles[fi];
+                    f.s = limit;
+                    f.v = f.v.min(vl);
+                }
+            }
+        }
+        self.lane_changes();
+        self.vehicles.retain(|v| v.s - v.length < self.geo.road_len);
+        self.resort();
+    }
+
+    fn insert(&mut self, t: f64) {
+        let rate = if self.scenario.congested_at(t) {
+            self.scenario.inflow_congested
+        } else {
+            self.scenario.inflow_free
+        };
+        for lane in 0..self.geo.lanes {
+            if t < self.next_arrival[lane] {
+                continue;
+            }
+            let truck_p = match lane {
+                0 => 0.35,
+                1 => 0.1,
+                _ => 0.0,
+            };
+            let truck = self.rng.random_bool(truck_p);
+            let mut v = self.new_vehicle(lane, truck);
+            // Entry speed and space: behind the last vehicle of the lane (`order` is current:
+            // `step` re-sorts after removing vehicles).
+            let last = self.order[lane].first().copied();
+            let (space, v_lead) = match last {
+                Some(j) => (
+                    self.vehicles[j].s - self.vehicles[j].length,
+                    self.vehicles[j].v,
+                ),
+                None => (f64::INFINITY, v.v0),
+            };
+            let v_in = v.v0.min(v_lead + 2.0).min(0.9 * v.v0);
+            let need = v.s0 + v_in * v.t_headway + 2.0;
+            if space >= need {
+                v.v = v_in.min(((space - v.s0) / v.t_headway.max(0.5)).max(0.0));
+                v.s = 0.0_f64.min(space - need);
+                v.drift_v = v.v;
+                self.vehicles.push(v);
+                let u: f64 = self.rng.random();
+                self.next_arrival[lane] = t + (-u.max(1e-12).ln()) / rate.max(1e-6);
+            } else {
+                // Queue at the entrance: try again shortly.
+                self.next_arrival[lane] = t + 0.5;
+                self.next_key -= 1;
+            }
+        }
+    }
+
+    fn lane_changes(&mut self) {
+        self.resort();
+        let n = self.vehicles.len();
+        for i in 0..n {
+            let (lane, s, v, t_h) = {
+                let me = &self.vehicles[i];
+                (me.lane, me.s, me.v, me.t_headway)
+            };
+            // A change in progress: move laterally over 3 s, switch lanes half-way.
+            if let Some(target) = self.vehicles[i].lc_target {
+                let me = &mut self.vehicles[i];
+                me.lc_time += DT;
+                let dir = target as f64 - lane as f64;
+                let progress = (me.lc_time / 3.0).min(1.0);
+                let from = target as f64 - dir;
+                me.lat = if me.lane == target {
+                    target as f64 - dir * (1.0 - progress)
+                } else {
+                    from + dir * progress
+                };
+                if me.lane != target && progress >= 0.5 {
+                    let ok = self.gap_ok(i, target, 2.0);
+                    let me = &mut self.vehicles[i];
+                    if ok {
+                        me.lane = target;
+                        me.lane_changes += 1;
+                        self.resort();
+                    } else {
+                        me.lc_target = None;
+                        me.lat = lane as f64;
+                        me.lc_cooldown = 5.0;
+                    }
+                } else if progress >= 1.0 {
+                    me.lc_target = None;
+                    me.lat = me.lane as f64;
+                    me.lc_cooldown = 8.0;
+                }
+                continue;
+            }
+            self.vehicles[i].lc_cooldown -= DT;
+            if self.vehicles[i].lc_cooldown > 0.0 || self.vehicles[i].truck && lane > 0 {
+                continue;
+            }
+            // Evaluated about once a second per vehicle.
+            let u: f64 = self.rng.random();
+            if u > DT {
+                continue;
+            }
+            let lead = self.ahead_of(lane, s, Some(i));
+            let me = &self.vehicles[i];
+            let here = idm(
+                v,
+                me.v0,
+                lead.map(|j| {
+                    (
+                        self.vehicles[j].s - self.vehicles[j].length - s,
+                        v - self.vehicles[j].v,
+                    )
+                }),
+                t_h,
+                me.s0,
+                me.a_max,
+                me.b,
+            );
+            let mut best: Option<(usize, f64)> = None;
+            for target in [lane.wrapping_sub(1), lane + 1] {
+                if target >= self.geo.lanes || (me.truck && target > 1) {
+                    continue;
+                }
+                let tl = self.ahead_of(target, s, None);
+                let there = idm(
+                    v,
+                    me.v0,
+                    tl.map(|j| {
+                        (
+                            self.vehicles[j].s - self.vehicles[j].length - s,
+                            v - self.vehicles[j].v,
+                        )
+                    }),
+                    t_h,
+                    me.s0,
+                    me.a_max,
+                    me.b,
+                );
+                // Keep right unless overtaking pays.
+                let bias = if target < lane { 0.15 } else { -0.25 };
+                let gain = there - here + bias;
+                if gain > 0.3 && self.gap_ok(i, target, 6.0) && best.is_none_or(|(_, g)| gain > g) {
+                    best = Some((target, gain));
+                }
+            }
+            if let Some((target, _)) = best {
+                let me = &mut self.vehicles[i];
+                me.lc_target = Some(target);
+                me.lc_time = 0.0;
+            }
+        }
+    }
+
+    /// Whether vehicle `i` fits into `lane` with at least `margin` m ahead and a follower that
+    /// need not brake harder than 2 m/s².
+    fn gap_ok(&self, i: usize, lane: usize, margin: f64) -> bool {
+        let me = &self.vehicles[i];
+        if let Some(j) = self.ahead_of(lane, me.s, Some(i)) {
+            let l = &self.vehicles[j];
+            if l.s - l.length - me.s < margin + 0.3 * me.v {
+                return false;
+            }
+        }
+        if let Some(j) = self.behind_of(lane, me.s, Some(i)) {
+            let f = &self.vehicles[j];
+            let g = me.s - me.length - f.s;
+            if g < margin + 0.3 * f.v {
+                return false;
+            }
+            let a = idm(
+                f.v,
+                f.v0,
+                Some((g, f.v - me.v)),
+                f.t_headway,
+                f.s0,
+                f.a_max,
+                f.b,
+            );
+            if a < -2.0 {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// Fills the road with traffic before the recording starts.
+    pub fn warm_up(&mut self, seconds: f64) {
+        let steps = (seconds / DT).round() as i64;
+        for k in 0..steps {
+            self.step(-(seconds) + k as f64 * DT);
+        }
+    }
+}
