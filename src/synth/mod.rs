@@ -254,6 +254,12 @@ fn recording(out_dir: &Path, r: usize, opts: &SynthOptions) -> Result<SynthRecor
                 l.sort_by(|&a, &b| road.vehicles[a].s.total_cmp(&road.vehicles[b].s));
             }
             let id_of = |i: usize| ids[&(dir, road.vehicles[i].key)];
+            let index_of: HashMap<usize, usize> = road
+                .vehicles
+                .iter()
+                .enumerate()
+                .map(|(i, v)| (v.key, i))
+                .collect();
             // Lane to the driver's left: towards the median.
             let left_lane = |l: i64| if dir == 1 { l + 1 } else { l - 1 };
             let right_lane = |l: i64| if dir == 1 { l - 1 } else { l + 1 };
@@ -387,9 +393,11 @@ fn recording(out_dir: &Path, r: usize, opts: &SynthOptions) -> Result<SynthRecor
                         f2(pxv),
                     );
                     rows += 1;
-                    let leader = v
-                        .leader
-                        .and_then(|(key, g)| ids.get(&(dir, key)).map(|&lid| (lid, g)));
+                    // The generator's own leader (visible or not) and the gap to it now.
+                    let leader = v.leader.and_then(|(key, _)| {
+                        let l = &road.vehicles[*index_of.get(&key)?];
+                        ids.get(&(dir, key)).map(|&lid| (lid, l.s - l.length - v.s))
+                    });
                     truth.id.push(id);
                     truth.frame.push(frame);
                     truth.mode.push(v.mode.name());
