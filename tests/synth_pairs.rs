@@ -65,17 +65,24 @@ fn frames_agree_with_generator_state() {
     for p in &pairs {
         let f = p.follower_id.unwrap();
         // 25 Hz -> 5 Hz by striding keeps source frame numbers 0.2 s apart.
-        assert!(p.samples.frame.windows(2).all(|w| w[1] - w[0] == 5), "{}", p.pair_id);
-        assert!(p.samples.t_s.windows(2).all(|w| (w[1] - w[0] - 0.2).abs() < 1e-9));
+        assert!(
+            p.samples.frame.windows(2).all(|w| w[1] - w[0] == 5),
+            "{}",
+            p.pair_id
+        );
+        assert!(
+            p.samples
+                .t_s
+                .windows(2)
+                .all(|w| (w[1] - w[0] - 0.2).abs() < 1e-9)
+        );
         for i in 0..p.samples.len() {
             let (v, a, leader, gap, mode) = &truth[&(f, p.samples.frame[i])];
             rows += 1;
             // highD writes two decimals.
             assert!((p.samples.v_foll[i] - v).abs() <= 0.0051, "{} v", p.pair_id);
             assert!((p.samples.a_foll[i] - a).abs() <= 0.0051, "{} a", p.pair_id);
-            assert!(
-                (p.samples.dv[i] - (p.samples.v_foll[i] - p.samples.v_lead[i])).abs() < 1e-12
-            );
+            assert!((p.samples.dv[i] - (p.samples.v_foll[i] - p.samples.v_lead[i])).abs() < 1e-12);
             if *leader == p.leader_id {
                 same_leader += 1;
                 let g = gap.unwrap();
@@ -97,8 +104,14 @@ fn frames_agree_with_generator_state() {
         "leader agrees on only {same_leader} of {rows} rows"
     );
     // The pairs hold both behaviours the intensity is meant to separate.
-    assert!(modes.get("reacting").copied().unwrap_or(0) > 100, "{modes:?}");
-    assert!(modes.get("drifting").copied().unwrap_or(0) > 100, "{modes:?}");
+    assert!(
+        modes.get("reacting").copied().unwrap_or(0) > 100,
+        "{modes:?}"
+    );
+    assert!(
+        modes.get("drifting").copied().unwrap_or(0) > 100,
+        "{modes:?}"
+    );
 }
 
 #[test]
@@ -114,12 +127,16 @@ fn synth_is_deterministic_and_highd_like() {
             "{f} differs between runs with the same seed"
         );
     }
-    let files = cf_scan::ingest::highd::RecordingFiles::from_tracks(&da.join("01_tracks.csv"))
-        .unwrap();
+    let files =
+        cf_scan::ingest::highd::RecordingFiles::from_tracks(&da.join("01_tracks.csv")).unwrap();
     let rec = cf_scan::ingest::highd::Recording::read(&files).unwrap();
     assert_eq!(rec.meta.frame_rate, 25.0);
     assert_eq!(rec.meta.num_vehicles as usize, rec.tracks_meta.len());
-    let dirs: Vec<i64> = rec.tracks_meta.iter().map(|m| m.driving_direction).collect();
+    let dirs: Vec<i64> = rec
+        .tracks_meta
+        .iter()
+        .map(|m| m.driving_direction)
+        .collect();
     assert!(dirs.contains(&1) && dirs.contains(&2));
     assert!(rec.tracks_meta.iter().any(|m| m.class == "Truck"));
     assert!(rec.tracks_meta.iter().any(|m| m.class == "Car"));
@@ -128,7 +145,11 @@ fn synth_is_deterministic_and_highd_like() {
     for m in &rec.tracks_meta {
         let r = rec.tracks.rows(m.id).unwrap();
         let v = rec.tracks.x_velocity[r.start];
-        assert!(if m.driving_direction == 1 { v <= 0.0 } else { v >= 0.0 });
+        assert!(if m.driving_direction == 1 {
+            v <= 0.0
+        } else {
+            v >= 0.0
+        });
     }
     let c = tempfile::tempdir().unwrap();
     let dc = synth_dir(c.path(), 1.0, 12);

@@ -115,7 +115,7 @@ impl CsvTable {
         let df = opts
             .try_into_reader_with_file_path(Some(path.to_path_buf()))
             .and_then(|r| r.finish())
-            .map_err(|e| Error::input(path, format!("cannot parse CSV: {e}")))?;
+            .map_err(|e| Error::input(path, format!("cannot parse CSV: {}", polars_message(&e))))?;
         Ok(CsvTable {
             path: path.to_path_buf(),
             df,
@@ -134,6 +134,15 @@ impl CsvTable {
 
     fn null_error(&self, name: &str, row: usize) -> Error {
         // Row numbers as a user sees them in an editor: the header is line 1.
+        if row + 1 == self.rows() {
+            return Error::input(
+                &self.path,
+                format!(
+                    "the last line ({}) is incomplete: no value for `{name}` (is the file truncated?)",
+                    row + 2
+                ),
+            );
+        }
         Error::input(
             &self.path,
             format!(
@@ -178,4 +187,21 @@ impl CsvTable {
             .map(|v| v.unwrap_or_default().to_string())
             .collect())
     }
+}
+
+/// The useful part of a polars error: its first paragraph and the file offset, without the hints
+/// meant for Python users.
+fn polars_message(e: &polars::prelude::PolarsError) -> String {
+    let text = e.to_string();
+    let mut parts: Vec<&str> = Vec::new();
+    for line in text.lines() {
+        let l = line.trim();
+        if l.starts_with("You might want to try") || l.starts_with("Original error") {
+            break;
+        }
+        if !l.is_empty() {
+            parts.push(l);
+        }
+    }
+    parts.join("; ")
 }

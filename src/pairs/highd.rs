@@ -483,3 +483,158 @@ fn historical(
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ingest::highd::{
+        RECORDING_META_COLUMNS, Recording, RecordingFiles, TRACKS_COLUMNS, TRACKS_META_COLUMNS,
+    };
+
+    /// (id, direction, x at frame 1, x per frame, width, preceding, following, lane, lane changes)
+    type Veh = (
+        i64,
+        i64,
+        f64,
+        f64,
+        f64,
+        fn(i64) -> i64,
+        fn(i64) -> i64,
+        i64,
+        i64,
+    );
+
+    fn write_recording(dir: &std::path::Path, vehicles: &[Veh]) -> Recording {
+        let mut tracks = TRACKS_COLUMNS.join(",") + "\n";
+        let mut meta = TRACKS_META_COLUMNS.join(",") + "\n";
+        for &(id, dir_, x0, dx, w, pre, fol, lane, lc) in vehicles {
+            let v = dx * 25.0;
+            for f in 1..=100i64 {
+                let x = x0 + dx * (f - 1) as f64;
+                tracks += &format!(
+                    "{f},{id},{x},10,{w},2,{v},0,0,0,0,0,0,0,0,0,{},{},0,0,0,0,0,0,{lane}\n",
+                    pre(f),
+                    fol(f)
+                );
+            }
+            meta += &format!(
+                "{id},{w},2,1,100,100,Car,{dir_},40,{a},{a},{a},-1,-1,-1,{lc}\n",
+                a = v.abs()
+            );
+        }
+        let rm = RECORDING_META_COLUMNS.join(",")
+            + "\n1,25,1,-1,01.2020,Mon,10:00,4.0,0,0,4,4,0,1;2;3,4;5;6\n";
+        std::fs::write(dir.join("01_tracks.csv"), tracks).unwrap();
+        std::fs::write(dir.join("01_tracksMeta.csv"), meta).unwrap();
+        std::fs::write(dir.join("01_recordingMeta.csv"), rm).unwrap();
+        let files = RecordingFiles::from_tracks(&dir.join("01_tracks.csv")).unwrap();
+        Recording::read(&files).unwrap()
+    }
+
+    fn recording(dir: &std::path::Path) -> Recording {
+        write_recording(
+            dir,
+            &[
+                // Leader towards +x at 10 m/s, followed by 2.
+                (1, 2, 50.0, 0.4, 4.0, |_| 0, |_| 2, 6, 0),
+                // Follower of 1, 15 m net gap.
+                (2, 2, 30.0, 0.4, 5.0, |_| 1, |_| 0, 6, 0),
+                // Leader towards -x; it has one lane change (numLaneChanges = 1) and sits at row
+                // index 2 of tracksMeta.
+                (
+                    3,
+                    1,
+                    300.0,
+                    -0.4,
+                    4.0,
+                    |_| 0,
+                    |f| if (41..=45).contains(&f) { 0 } else { 4 },
+                    2,
+                    1,
+                ),
+                // Follower of 3 towards -x, 16 m net gap, loses its leader for frames 41..45.
+                (
+                    4,
+                    1,
+                    320.0,
+                    -0.4,
+                    5.0,
+                    |f| if (41..=45).contains(&f) { 0 } else { 3 },
+                    |_| 0,
+                    2,
+                    0,
+                ),
+            ],
+        )
+    }
+
+    fn opts(rules: Rules) -> ExtractOptions {
+        ExtractOptions {
+            rules,
+            min_duration_s: 1.0,
+            classes: vec![],
+            rate_hz: 5.0,
+        }
+    }
+
+    #[test]
+    fn corrected_rules_split_runs_and_flip() {
+        let tmp = tempfile::tempdir().unwrap();
+        let rec = recording(tmp.path());
+        let (pairs, summary, _) = extract(&rec, &opts(Rules::Corrected)).unwrap();
+        let ids: Vec<&str> = pairs.iter().map(|p| p.pair_id.as_str()).collect();
+        assert_eq!(
+            ids,
+            ["highd:1:f2-l1:0", "highd:1:f4-l3:0", "highd:1:f4-l3:1"]
+        );
+        assert_eq!(summary.candidates, 3);
+        // Runs of 100, 40 and 55 frames, every 5th kept.
+        let lens: Vec<usize> = pairs.iter().map(|p| p.samples.len()).collect();
+        assert_eq!(lens, [20, 8, 11]);
+        assert_eq!(pairs[2].samples.frame[0], 46);
+        for p in &pairs[..1] {
+            assert!(p.samples.gap.iter().all(|g| (g - 15.0).abs() < 1e-9));
+        }
+        // Towards -x: flipped, so speeds are positive and the gap is the net 16 m.
+        for p in &pairs[1..] {
+            assert!(
+                p.samples.gap.iter().all(|g| (g - 16.0).abs() < 1e-9),
+                "{:?}",
+                p.samples.gap
+            );
+            assert!(p.samples.v_foll.iter().all(|v| (v - 10.0).abs() < 1e-9));
+            assert!(p.samples.dv.iter().all(|d| d.abs() < 1e-9));
+        }
+        assert!((pairs[0].samples.t_s[1] - pairs[0].samples.t_s[0] - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn historical_rules_keep_the_published_quirks() {
+        let tmp = tempfile::tempdir().unwrap();
+        let rec = recording(tmp.path());
+        let (pairs, summary, _) = extract(&rec, &opts(Rules::Historical)).unwrap();
+        // Vehicle 3 (row index 2) has one lane change, so the loader skips vehicle *id* 2.
+        let ids: Vec<&str> = pairs.iter().map(|p| p.pair_id.as_str()).collect();
+        assert_eq!(ids, ["highd:1:f4-l3:0"]);
+        assert!(
+            summary
+                .removed
+                .contains(&("lane_change_by_row_index".to_string(), 1))
+        );
+        // No contiguity check: 95 frames with leader 3, strided [:-6:5] -> 18 samples that jump
+        // over the gap.
+        let p = &pairs[0];
+        assert_eq!(p.samples.len(), 18);
+        assert!(p.samples.frame.windows(2).any(|w| w[1] - w[0] > 5));
+        assert!(p.samples.gap.iter().all(|g| (g - 16.0).abs() < 1e-9));
+    }
+
+    #[test]
+    fn stride_must_divide() {
+        let p = std::path::Path::new("m.csv");
+        assert_eq!(stride(25.0, 5.0, p).unwrap(), 5);
+        assert_eq!(stride(30.0, 5.0, p).unwrap(), 6);
+        assert!(stride(25.0, 4.0, p).is_err());
+        assert!(stride(24.0, 5.0, p).is_err());
+    }
+}
