@@ -7,6 +7,9 @@ use std::collections::HashMap;
 use arrow::array::{Array, Float64Array, Int64Array, StringArray};
 use common::{cf_scan, synth_dir};
 
+/// Generator state of one vehicle at one frame: v, a, leader, gap, mode.
+type Truth = (f64, f64, Option<i64>, Option<f64>, String);
+
 #[test]
 fn frames_agree_with_generator_state() {
     let tmp = tempfile::tempdir().unwrap();
@@ -29,8 +32,7 @@ fn frames_agree_with_generator_state() {
 
     // Ground truth: (id, frame) -> (v, a, leader, gap, mode).
     let gt = cf_scan::output::read_batches(data.join("01_groundtruth.parquet")).unwrap();
-    let mut truth: HashMap<(i64, i64), (f64, f64, Option<i64>, Option<f64>, String)> =
-        HashMap::new();
+    let mut truth: HashMap<(i64, i64), Truth> = HashMap::new();
     for b in &gt {
         let col = |n: &str| b.column_by_name(n).unwrap().clone();
         let id = col("id");
