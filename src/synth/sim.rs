@@ -426,9 +426,9 @@ impl Carriageway {
             if self.vehicles[i].lc_cooldown > 0.0 || self.vehicles[i].truck && lane > 0 {
                 continue;
             }
-            // Evaluated about once a second per vehicle.
+            // Evaluated about once every 6 s per vehicle; rarely worth it in a crawling queue.
             let u: f64 = self.rng.random();
-            if u > DT {
+            if u > DT / 6.0 {
                 continue;
             }
             let lead = self.ahead_of(lane, s, Some(i));
@@ -470,7 +470,10 @@ impl Carriageway {
                 // Keep right unless overtaking pays.
                 let bias = if target < lane { 0.15 } else { -0.25 };
                 let gain = there - here + bias;
-                if gain > 0.3 && self.gap_ok(i, target, 6.0) && best.is_none_or(|(_, g)| gain > g) {
+                if gain > if v > 6.0 { 0.5 } else { 1.2 }
+                    && self.gap_ok(i, target, 6.0)
+                    && best.is_none_or(|(_, g)| gain > g)
+                {
                     best = Some((target, gain));
                 }
             }
