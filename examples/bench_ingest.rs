@@ -64,7 +64,7 @@ fn main() {
         let mut pairs = 0;
         for _ in 0..3 {
             let t = Instant::now();
-            let (p, _, _) = extract(&rec, &opts).expect("extract");
+            let (p, _) = extract(&rec, &opts).expect("extract");
             best = best.min(t.elapsed().as_secs_f64());
             pairs = p.len();
         }

@@ -7,7 +7,7 @@ pub mod pair_table;
 
 use std::path::{Path, PathBuf};
 
-use crate::pairs::highd::{DhwCheck, ExtractOptions};
+use crate::pairs::highd::ExtractOptions;
 use crate::pairs::{Pair, SourceSummary};
 use crate::{Error, Result};
 use pair_table::{ColumnCheck, ColumnMap, LengthUnit};
@@ -172,8 +172,7 @@ pub fn read_input(input: &Input, opts: &IngestOptions) -> Result<InputResult> {
     match input {
         Input::Highd(files) => {
             let rec = highd::Recording::read(files)?;
-            let (pairs, summary, _dhw): (Vec<Pair>, SourceSummary, DhwCheck) =
-                crate::pairs::highd::extract(&rec, &opts.extract)?;
+            let (pairs, summary) = crate::pairs::highd::extract(&rec, &opts.extract)?;
             Ok(InputResult {
                 pairs,
                 summary,

@@ -174,10 +174,7 @@ fn flipped(t: &Tracks, i: usize, sign: i32) -> (f64, f64, f64) {
 }
 
 /// Pairs of one recording, with the summary of what each rule removed.
-pub fn extract(
-    rec: &Recording,
-    opts: &ExtractOptions,
-) -> Result<(Vec<Pair>, SourceSummary, DhwCheck)> {
+pub fn extract(rec: &Recording, opts: &ExtractOptions) -> Result<(Vec<Pair>, SourceSummary)> {
     let step = stride(rec.meta.frame_rate, opts.rate_hz, &rec.files.recording_meta)?;
     let mut summary = SourceSummary {
         source: rec.files.tracks.display().to_string(),
@@ -202,7 +199,7 @@ pub fn extract(
     if let Some(n) = dhw.note() {
         summary.notes.push(n);
     }
-    Ok((pairs, summary, dhw))
+    Ok((pairs, summary))
 }
 
 fn class_ok(opts: &ExtractOptions, class: &str) -> bool {
@@ -581,7 +578,7 @@ mod tests {
     fn corrected_rules_split_runs_and_flip() {
         let tmp = tempfile::tempdir().unwrap();
         let rec = recording(tmp.path());
-        let (pairs, summary, _) = extract(&rec, &opts(Rules::Corrected)).unwrap();
+        let (pairs, summary) = extract(&rec, &opts(Rules::Corrected)).unwrap();
         let ids: Vec<&str> = pairs.iter().map(|p| p.pair_id.as_str()).collect();
         assert_eq!(
             ids,
@@ -612,7 +609,7 @@ mod tests {
     fn historical_rules_keep_the_published_quirks() {
         let tmp = tempfile::tempdir().unwrap();
         let rec = recording(tmp.path());
-        let (pairs, summary, _) = extract(&rec, &opts(Rules::Historical)).unwrap();
+        let (pairs, summary) = extract(&rec, &opts(Rules::Historical)).unwrap();
         // Vehicle 3 (row index 2) has one lane change, so the loader skips vehicle *id* 2.
         let ids: Vec<&str> = pairs.iter().map(|p| p.pair_id.as_str()).collect();
         assert_eq!(ids, ["highd:1:f4-l3:0"]);
