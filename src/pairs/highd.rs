@@ -397,6 +397,11 @@ fn historical(
             1
         }
     };
+    let class_of: std::collections::HashMap<i64, &str> = rec
+        .tracks_meta
+        .iter()
+        .map(|m| (m.id, m.class.as_str()))
+        .collect();
     let mut out = Vec::new();
     for id in t.vehicle_ids() {
         let rows = t.rows(id).expect("id from the index");
@@ -405,12 +410,7 @@ fn historical(
             continue; // never had a leader: not a candidate
         }
         summary.candidates += 1;
-        let class = rec
-            .tracks_meta
-            .iter()
-            .find(|m| m.id == id)
-            .map(|m| m.class.as_str())
-            .unwrap_or("");
+        let class = class_of.get(&id).copied().unwrap_or("");
         if !class_ok(opts, class) {
             summary.remove("class");
             continue;
