@@ -5,8 +5,14 @@
 //! leader/follower pairs and the extraction rules, [`output`] writes files atomically, and
 //! [`synth`] generates synthetic highD recordings with ground truth.
 
+// Numeric kernels index several arrays in lockstep; index loops read better there.
+#![allow(clippy::needless_range_loop)]
+
 pub mod error;
+pub mod features;
 pub mod ingest;
+pub mod intensity;
+pub mod model;
 pub mod output;
 pub mod pairs;
 pub mod synth;

@@ -1,7 +1,9 @@
 //! Command-line parsing and dispatch; one file per subcommand.
 
+mod fit;
 mod inspect;
 mod pairs;
+mod score;
 mod synth;
 
 use std::io::IsTerminal;
@@ -27,6 +29,10 @@ enum Command {
     Synth(synth::Args),
     /// Extract car-following pairs into the canonical frame table (Parquet).
     Pairs(pairs::Args),
+    /// Fit the joint Gaussian mixture of the intensity model.
+    Fit(fit::Args),
+    /// Score every frame: Jensen-Shannon and mixture-Wasserstein interaction intensity.
+    Score(score::Args),
     /// Describe inputs: highD recordings and meta files, pair tables, frame tables.
     Inspect(inspect::Args),
 }
@@ -52,6 +58,8 @@ pub fn run() -> ExitCode {
         Command::Synth(a) => synth::run(a, cli.quiet),
         Command::Pairs(a) => pairs::run(a, cli.quiet),
         Command::Inspect(a) => inspect::run(a),
+        Command::Fit(a) => fit::run(a, cli.quiet),
+        Command::Score(a) => score::run(a, cli.quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

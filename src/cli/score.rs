@@ -1,0 +1,127 @@
+//! `cf-scan score`
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use cf_scan::ingest::{read_input, resolve};
+use cf_scan::intensity::table::{PairScores, score_pair, scores_batch, scores_schema};
+use cf_scan::intensity::{JsMethod, Scorer, Scratch, Which};
+use cf_scan::model::GmrModel;
+use cf_scan::output::BatchWriter;
+use cf_scan::{Error, Result};
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum JsArg {
+    /// Tensor Gauss–Hermite quadrature (deterministic).
+    Quad,
+    /// Monte Carlo as in the study (seeded).
+    Mc,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Inputs (anything `cf-scan pairs` reads, or frame tables).
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// Model file written by `cf-scan fit`.
+    #[arg(long)]
+    model: PathBuf,
+    /// Output scores table (Parquet).
+    #[arg(long)]
+    out: PathBuf,
+    /// JS estimator.
+    #[arg(long, value_enum, default_value_t = JsArg::Quad)]
+    js: JsArg,
+    /// Quadrature nodes per dimension (3: within 0.002 nats or 2 % of the exact value).
+    #[arg(long, default_value_t = 3)]
+    js_nodes: usize,
+    /// Quadrature without the per-frame accuracy check and refinement.
+    #[arg(long)]
+    no_refine: bool,
+    /// Monte Carlo draws per distribution per frame.
+    #[arg(long, default_value_t = 256)]
+    js_samples: usize,
+    /// Seed of the Monte Carlo estimator.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Scores to compute, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "js,w2")]
+    scores: Vec<String>,
+    /// Also write the conditioning vector of every frame (`cond`).
+    #[arg(long)]
+    emit_features: bool,
+    #[command(flatten)]
+    ingest: super::pairs::IngestArgs,
+}
+
+pub fn run(a: Args, quiet: bool) -> Result<()> {
+    let opts = a.ingest.options()?;
+    let model = GmrModel::read(&a.model)?;
+    let g = model.gmm().map_err(|e| Error::input(&a.model, e))?;
+    let spec = model.spec();
+    if (model.dt_s * opts.extract.rate_hz - 1.0).abs() > 1e-9 {
+        return Err(Error::Usage(format!(
+            "the model was fitted at dt {} s but --rate is {} Hz",
+            model.dt_s, opts.extract.rate_hz
+        )));
+    }
+    let which = Which {
+        js: a.scores.iter().any(|s| s == "js"),
+        w2: a.scores.iter().any(|s| s == "w2"),
+    };
+    if !which.js && !which.w2 || a.scores.iter().any(|s| s != "js" && s != "w2") {
+        return Err(Error::Usage("--scores takes js, w2 or js,w2".into()));
+    }
+    let method = match a.js {
+        JsArg::Quad => JsMethod::Quadrature {
+            nodes: a.js_nodes,
+            adaptive: !a.no_refine,
+        },
+        JsArg::Mc => JsMethod::MonteCarlo {
+            samples: a.js_samples.max(1),
+            seed: a.seed,
+        },
+    };
+    let blocks = model.blocks;
+    let scorer = Scorer::new(&g, spec.cond_dim(), blocks.s_lead, blocks.a_future, method)
+        .map_err(|e| Error::input(&a.model, e))?;
+    let resolved = resolve(&a.inputs)?;
+    let mut writer = BatchWriter::create(&a.out, scores_schema(a.emit_features))?;
+    let pb = super::progress(quiet, 0, "pairs");
+    let t0 = Instant::now();
+    let (mut frames, mut pairs) = (0usize, 0usize);
+    for input in &resolved.inputs {
+        let r = read_input(input, &opts)?;
+        pb.inc_length(r.pairs.len() as u64);
+        // Pairs are scored in parallel and collected in input order: the output does not
+        // depend on the number of threads.
+        let scored: Vec<PairScores> = r
+            .pairs
+            .par_iter()
+            .map_init(Scratch::default, |sc, p| {
+                let s = score_pair(&scorer, p, &spec, model.dt_s, which, a.emit_features, sc);
+                pb.inc(1);
+                s
+            })
+            .collect();
+        frames += scored.iter().map(|s| s.frame.len()).sum::<usize>();
+        pairs += scored.len();
+        pb.set_message(format!(
+            "{:.0} frames/s",
+            frames as f64 / t0.elapsed().as_secs_f64()
+        ));
+        writer.write(&scores_batch(&scored, spec.cond_dim(), a.emit_features))?;
+    }
+    pb.finish_and_clear();
+    writer.finish()?;
+    let secs = t0.elapsed().as_secs_f64();
+    println!(
+        "scored {frames} frames of {pairs} pairs in {secs:.2} s ({:.0} frames/s, {} threads) -> {}",
+        frames as f64 / secs,
+        rayon::current_num_threads(),
+        a.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,100 @@
+//! Small dense linear algebra for the conditional mixtures: Cholesky factors, regression matrices,
+//! Gauss–Hermite nodes and the Bures distance.
+
+use nalgebra::{DMatrix, SymmetricEigen};
+
+/// Row-major sub-matrix of a d×d matrix.
+pub fn sub(m: &[f64], d: usize, rows: &[usize], cols: &[usize]) -> DMatrix<f64> {
+    DMatrix::from_fn(rows.len(), cols.len(), |r, c| m[rows[r] * d + cols[c]])
+}
+
+/// Lower Cholesky factor, row-major, and log-determinant.
+pub fn chol(m: &DMatrix<f64>) -> Option<(Vec<f64>, f64)> {
+    let n = m.nrows();
+    let l = nalgebra::Cholesky::new(m.clone())?.l();
+    let mut out = vec![0.0; n * n];
+    let mut logdet = 0.0;
+    for i in 0..n {
+        for j in 0..=i {
+            out[i * n + j] = l[(i, j)];
+        }
+        logdet += 2.0 * l[(i, i)].ln();
+    }
+    Some((out, logdet))
+}
+
+/// Symmetric square root of a symmetric positive semi-definite matrix.
+pub fn sqrtm(m: &DMatrix<f64>) -> DMatrix<f64> {
+    let e = SymmetricEigen::new(m.clone());
+    let s = e.eigenvalues.map(|x| x.max(0.0).sqrt());
+    &e.eigenvectors * DMatrix::from_diagonal(&s) * e.eigenvectors.transpose()
+}
+
+/// Squared Bures–Wasserstein distance between the covariance parts:
+/// tr(A + B − 2 (A^½ B A^½)^½), clamped at 0 (as POT does).
+pub fn bures2(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
+    let ra = sqrtm(a);
+    let mid = &ra * b * &ra;
+    let mid = (&mid + mid.transpose()) * 0.5;
+    let e = SymmetricEigen::new(mid);
+    let cross: f64 = e.eigenvalues.iter().map(|x| x.max(0.0).sqrt()).sum();
+    (a.trace() + b.trace() - 2.0 * cross).max(0.0)
+}
+
+/// Gauss–Hermite nodes and weights for the standard normal (probabilists'), n points, by
+/// Golub–Welsch: eigen-decomposition of the Jacobi matrix with off-diagonal √k.
+pub fn gauss_hermite(n: usize) -> (Vec<f64>, Vec<f64>) {
+    let j = DMatrix::from_fn(n, n, |r, c| {
+        if r + 1 == c || c + 1 == r {
+            (r.max(c) as f64).sqrt()
+        } else {
+            0.0
+        }
+    });
+    let e = SymmetricEigen::new(j);
+    let mut pts: Vec<(f64, f64)> = (0..n)
+        .map(|k| (e.eigenvalues[k], e.eigenvectors[(0, k)].powi(2)))
+        .collect();
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let s: f64 = pts.iter().map(|p| p.1).sum();
+    (
+        pts.iter().map(|p| p.0).collect(),
+        pts.iter().map(|p| p.1 / s).collect(),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hermite_moments() {
+        for n in 1..=12 {
+            let (x, w) = gauss_hermite(n);
+            // Exact for polynomials up to degree 2n − 1: E[z^2] = 1, E[z^4] = 3.
+            let m2: f64 = x.iter().zip(&w).map(|(x, w)| w * x * x).sum();
+            let m4: f64 = x.iter().zip(&w).map(|(x, w)| w * x.powi(4)).sum();
+            if n >= 2 {
+                assert!((m2 - 1.0).abs() < 1e-12, "{n}");
+            }
+            if n >= 3 {
+                assert!((m4 - 3.0).abs() < 1e-11, "{n}");
+            }
+        }
+        let (x, w) = gauss_hermite(3);
+        assert!((x[2] - 3f64.sqrt()).abs() < 1e-12 && (w[1] - 2.0 / 3.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bures_closed_forms() {
+        // 1-D: (s1 − s2)².
+        let a = DMatrix::from_element(1, 1, 4.0);
+        let b = DMatrix::from_element(1, 1, 9.0);
+        assert!((bures2(&a, &b) - 1.0).abs() < 1e-12);
+        // Commuting: ‖A^½ − B^½‖_F².
+        let a = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1.0, 4.0, 9.0]));
+        let b = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![4.0, 4.0, 1.0]));
+        assert!((bures2(&a, &b) - (1.0 + 0.0 + 4.0)).abs() < 1e-12);
+        assert!(bures2(&a, &a).abs() < 1e-12);
+    }
+}

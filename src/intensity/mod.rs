@@ -1,0 +1,651 @@
+//! Interaction intensity: per frame, the joint mixture is conditioned into
+//! `f = p(a_future | s_foll, s_lead, a_hist)` and `g = p(a_future | s_foll, a_hist)` (the mixture
+//! marginalised over s_lead, then conditioned), and the frame is scored by the Jensen–Shannon
+//! divergence `js` (nats, in [0, ln 2]) and the mixture 2-Wasserstein distance `w2` (m/s²) of the
+//! two. Everything that does not depend on the frame (conditional covariances, regression matrices,
+//! quadrature points, Bures terms) is computed once per model in [`Scorer::new`].
+
+pub mod gauss;
+pub mod ot;
+pub mod table;
+
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+
+use crate::model::Gmm;
+use gauss::{bures2, chol, gauss_hermite, sub};
+
+const LN_2PI: f64 = 1.837_877_066_409_345_5;
+
+/// A joint mixture conditioned on a fixed set of dimensions: `p(y | x) = Σ w_k(x) N(y; m_k(x), C_k)`.
+#[derive(Debug, Clone)]
+pub struct Conditional {
+    pub k: usize,
+    /// Conditioning dimension.
+    pub dx: usize,
+    /// Target dimension.
+    pub dy: usize,
+    log_pi: Vec<f64>,
+    mu_x: Vec<f64>,
+    /// Cholesky factors of S_xx, row-major, k × dx × dx.
+    l_x: Vec<f64>,
+    /// −½ (dx ln 2π + ln det S_xx) per component.
+    norm_x: Vec<f64>,
+    mu_y: Vec<f64>,
+    /// Regression matrices S_yx S_xx⁻¹, row-major k × dy × dx.
+    reg: Vec<f64>,
+    /// Conditional covariances S_yy − S_yx S_xx⁻¹ S_xy, row-major k × dy × dy.
+    pub cov_y: Vec<f64>,
+}
+
+impl Conditional {
+    /// Conditions `g` on dimensions `x_idx`; the target is `y_idx`. `None` if a covariance block
+    /// is not positive definite.
+    pub fn new(g: &Gmm, x_idx: &[usize], y_idx: &[usize]) -> Option<Conditional> {
+        let d = g.dim;
+        let (dx, dy) = (x_idx.len(), y_idx.len());
+        let k = g.weights.len();
+        let mut c = Conditional {
+            k,
+            dx,
+            dy,
+            log_pi: g.weights.iter().map(|w| w.ln()).collect(),
+            mu_x: Vec::with_capacity(k * dx),
+            l_x: Vec::with_capacity(k * dx * dx),
+            norm_x: Vec::with_capacity(k),
+            mu_y: Vec::with_capacity(k * dy),
+            reg: Vec::with_capacity(k * dy * dx),
+            cov_y: Vec::with_capacity(k * dy * dy),
+        };
+        for comp in 0..k {
+            let s = &g.covs[comp];
+            let mu = &g.means[comp];
+            let sxx = sub(s, d, x_idx, x_idx);
+            let syx = sub(s, d, y_idx, x_idx);
+            let syy = sub(s, d, y_idx, y_idx);
+            let (l, logdet) = chol(&sxx)?;
+            let ch = nalgebra::Cholesky::new(sxx)?;
+            // A = S_yx S_xx⁻¹  <=>  S_xx Aᵀ = S_xy.
+            let a = ch.solve(&syx.transpose()).transpose();
+            let cy = &syy - &a * syx.transpose();
+            let cy = (&cy + cy.transpose()) * 0.5;
+            c.mu_x.extend(x_idx.iter().map(|&i| mu[i]));
+            c.mu_y.extend(y_idx.iter().map(|&i| mu[i]));
+            c.l_x.extend_from_slice(&l);
+            c.norm_x.push(-0.5 * (dx as f64 * LN_2PI + logdet));
+            for r in 0..dy {
+                for q in 0..dx {
+                    c.reg.push(a[(r, q)]);
+                }
+            }
+            for r in 0..dy {
+                for q in 0..dy {
+                    c.cov_y.push(cy[(r, q)]);
+                }
+            }
+        }
+        Some(c)
+    }
+
+    /// Conditional weights (normalised, from log space) and means at `x`; `z` is scratch (dx).
+    pub fn condition(&self, x: &[f64], w: &mut [f64], m: &mut [f64], z: &mut [f64]) {
+        let (dx, dy) = (self.dx, self.dy);
+        let mut maxl = f64::NEG_INFINITY;
+        for c in 0..self.k {
+            let mu = &self.mu_x[c * dx..(c + 1) * dx];
+            let l = &self.l_x[c * dx * dx..(c + 1) * dx * dx];
+            let mut q = 0.0;
+            for i in 0..dx {
+                let mut s = x[i] - mu[i];
+                let row = &l[i * dx..i * dx + i];
+                for (lij, zj) in row.iter().zip(z.iter()) {
+                    s -= lij * zj;
+                }
+                let zi = s / l[i * dx + i];
+                z[i] = zi;
+                q += zi * zi;
+            }
+            let lw = self.log_pi[c] + self.norm_x[c] - 0.5 * q;
+            w[c] = lw;
+            maxl = maxl.max(lw);
+            // m_c = mu_y + A (x − mu_x)
+            let reg = &self.reg[c * dy * dx..(c + 1) * dy * dx];
+            for r in 0..dy {
+                let mut s = self.mu_y[c * dy + r];
+                for i in 0..dx {
+                    s += reg[r * dx + i] * (x[i] - mu[i]);
+                }
+                m[c * dy + r] = s;
+            }
+        }
+        let mut sum = 0.0;
+        for v in w.iter_mut() {
+            *v = (*v - maxl).exp();
+            sum += *v;
+        }
+        for v in w.iter_mut() {
+            *v /= sum;
+        }
+    }
+}
+
+/// How the Jensen–Shannon divergence is estimated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum JsMethod {
+    /// Deterministic tensor Gauss–Hermite quadrature with `nodes` points per dimension per
+    /// component (default 3: 27 points per component in 3-D). With `adaptive`, each frame is
+    /// also estimated with `nodes − 1` points per dimension, and where the two disagree by more
+    /// than a quarter of the accuracy bound max(0.002, 2 %), the frame is recomputed with more
+    /// nodes until successive estimates agree.
+    Quadrature { nodes: usize, adaptive: bool },
+    /// Monte Carlo as in the study (Hershey & Olsen): `samples` draws from each of f and g,
+    /// seeded per frame.
+    MonteCarlo { samples: usize, seed: u64 },
+}
+
+impl Default for JsMethod {
+    fn default() -> Self {
+        JsMethod::Quadrature {
+            nodes: 3,
+            adaptive: true,
+        }
+    }
+}
+
+/// Which scores to compute.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Which {
+    pub js: bool,
+    pub w2: bool,
+}
+
+/// One frame's scores (NaN for a score not computed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameScore {
+    /// Jensen–Shannon divergence of f and g, nats, in [0, ln 2].
+    pub js: f64,
+    /// Mixture 2-Wasserstein distance MW2 of f and g, m/s².
+    pub w2: f64,
+}
+
+/// Per-thread scratch space of [`Scorer::score`].
+#[derive(Debug, Clone, Default)]
+pub struct Scratch {
+    xg: Vec<f64>,
+    z: Vec<f64>,
+    w: Vec<f64>,
+    m: Vec<f64>,
+    terms: Vec<f64>,
+    cost: Vec<f64>,
+    emd: ot::Emd,
+    samples: Vec<f64>,
+}
+
+/// Scores frames under one model.
+#[derive(Debug, Clone)]
+pub struct Scorer {
+    pub f: Conditional,
+    pub g: Conditional,
+    /// Positions, within the conditioning vector of f, of g's conditioning dimensions.
+    g_from_f: Vec<usize>,
+    /// The divergences between mixtures with these fixed component covariances.
+    pub mix: MixtureScorer,
+}
+
+/// Divergences between two mixtures f (weights w_f, means m_f) and g whose component
+/// covariances are fixed: everything that depends only on the covariances is precomputed.
+#[derive(Debug, Clone)]
+pub struct MixtureScorer {
+    js: JsMethod,
+    k: usize,
+    dy: usize,
+    /// Per component c of [f; g] (2K): inverse Cholesky P_c of its covariance (dy×dy),
+    /// Cholesky factor, and log normaliser.
+    p_inv: Vec<f64>,
+    l_y: Vec<f64>,
+    lognorm: Vec<f64>,
+    /// Quadrature rules, coarsest first (see [`JsMethod::Quadrature`]).
+    levels: Vec<Quad>,
+    /// Bures terms between f's and g's components, K×K.
+    bures: Vec<f64>,
+}
+
+impl Scorer {
+    /// Prepares everything that does not depend on the frame. `s_lead` is the half-open range
+    /// of the leader block, `y` that of the future block, in the joint vector.
+    pub fn new(
+        g: &Gmm,
+        cond_dim: usize,
+        s_lead: [usize; 2],
+        y: [usize; 2],
+        js: JsMethod,
+    ) -> Result<Scorer, String> {
+        let x_f: Vec<usize> = (0..cond_dim).collect();
+        let x_g: Vec<usize> = (0..cond_dim)
+            .filter(|i| *i < s_lead[0] || *i >= s_lead[1])
+            .collect();
+        let y_idx: Vec<usize> = (y[0]..y[1]).collect();
+        let fc = Conditional::new(g, &x_f, &y_idx)
+            .ok_or("a conditioning block of the model is not positive definite")?;
+        let gc = Conditional::new(g, &x_g, &y_idx)
+            .ok_or("a conditioning block of the model is not positive definite")?;
+        let k = g.weights.len();
+        let dy = y_idx.len();
+        let covs = |c: &Conditional| -> Vec<Vec<f64>> {
+            (0..k)
+                .map(|i| c.cov_y[i * dy * dy..(i + 1) * dy * dy].to_vec())
+                .collect()
+        };
+        let mix = MixtureScorer::new(&covs(&fc), &covs(&gc), dy, js)?;
+        Ok(Scorer {
+            f: fc,
+            g: gc,
+            g_from_f: x_g,
+            mix,
+        })
+    }
+
+    /// Number of components K.
+    pub fn components(&self) -> usize {
+        self.mix.k
+    }
+
+    /// Scores the frame whose conditioning vector (s_foll, s_lead, a_hist in model order) is
+    /// `x`. `key` seeds Monte Carlo (ignored by quadrature).
+    pub fn score(&self, x: &[f64], which: Which, key: u64, sc: &mut Scratch) -> FrameScore {
+        let (k, dy) = (self.mix.k, self.mix.dy);
+        sc.w.resize(2 * k, 0.0);
+        sc.m.resize(2 * k * dy, 0.0);
+        sc.z.resize(self.f.dx, 0.0);
+        sc.xg.clear();
+        sc.xg.extend(self.g_from_f.iter().map(|&i| x[i]));
+        {
+            let (wf, wg) = sc.w.split_at_mut(k);
+            let (mf, mg) = sc.m.split_at_mut(k * dy);
+            self.f.condition(x, wf, mf, &mut sc.z);
+            self.g.condition(&sc.xg, wg, mg, &mut sc.z);
+        }
+        self.mix.score_loaded(which, key, sc)
+    }
+}
+
+/// One tensor Gauss–Hermite rule laid out for every (source component c, target component e):
+/// the offsets P_e L_c z_j of the nodes in e's whitened coordinates (SoA by coordinate) and their
+/// squared norms.
+#[derive(Debug, Clone)]
+struct Quad {
+    nodes: usize,
+    nq: usize,
+    qw: Vec<f64>,
+    cz: Vec<f64>,
+    cz2: Vec<f64>,
+}
+
+impl MixtureScorer {
+    /// Precomputes for mixtures with component covariances `cov_f` and `cov_g` (K each,
+    /// row-major dy×dy).
+    pub fn new(
+        cov_f: &[Vec<f64>],
+        cov_g: &[Vec<f64>],
+        dy: usize,
+        js: JsMethod,
+    ) -> Result<MixtureScorer, String> {
+        let k = cov_f.len();
+        if cov_g.len() != k || k == 0 {
+            return Err("f and g need the same number K >= 1 of components".into());
+        }
+        let mut s = MixtureScorer {
+            js,
+            k,
+            dy,
+            p_inv: Vec::new(),
+            l_y: Vec::new(),
+            lognorm: Vec::new(),
+            levels: Vec::new(),
+            bures: vec![0.0; k * k],
+        };
+        let covs: Vec<nalgebra::DMatrix<f64>> = cov_f
+            .iter()
+            .chain(cov_g)
+            .map(|c| nalgebra::DMatrix::from_row_slice(dy, dy, c))
+            .collect();
+        for c in &covs {
+            let ch = nalgebra::Cholesky::new(c.clone())
+                .ok_or("a conditional covariance of the model is not positive definite")?;
+            let l = ch.l();
+            let p = l
+                .clone()
+                .try_inverse()
+                .ok_or("singular conditional covariance")?;
+            s.l_y.extend(l.transpose().iter().copied()); // row-major
+            s.p_inv.extend(p.transpose().iter().copied());
+            let logdet: f64 = (0..dy).map(|i| 2.0 * l[(i, i)].ln()).sum();
+            s.lognorm.push(-0.5 * (dy as f64 * LN_2PI + logdet));
+        }
+        for a in 0..k {
+            for b in 0..k {
+                s.bures[a * k + b] = bures2(&covs[a], &covs[k + b]);
+            }
+        }
+        if let JsMethod::Quadrature { nodes, adaptive } = js {
+            if !(1..=20).contains(&nodes) || dy > 4 {
+                return Err(format!(
+                    "quadrature needs 1..=20 nodes and a future of at most 4 samples (got {nodes}, {dy})"
+                ));
+            }
+            let list: Vec<usize> = if adaptive {
+                let mut v = vec![nodes.saturating_sub(1).max(1), nodes];
+                for extra in [2, 5, 9] {
+                    v.push((nodes + extra).min(20));
+                }
+                v.dedup();
+                v
+            } else {
+                vec![nodes]
+            };
+            for n in list {
+                let q = s.layout(n);
+                s.levels.push(q);
+            }
+        }
+        Ok(s)
+    }
+
+    fn layout(&self, nodes: usize) -> Quad {
+        let (k, dy) = (self.k, self.dy);
+        let (x, w) = gauss_hermite(nodes);
+        let nq = nodes.pow(dy as u32);
+        let mut zs = vec![0.0; nq * dy];
+        let mut qw = vec![1.0; nq];
+        for j in 0..nq {
+            let mut r = j;
+            for t in 0..dy {
+                zs[j * dy + t] = x[r % nodes];
+                qw[j] *= w[r % nodes];
+                r /= nodes;
+            }
+        }
+        let n2 = 2 * k;
+        let mut cz = vec![0.0; n2 * n2 * dy * nq];
+        let mut cz2 = vec![0.0; n2 * n2 * nq];
+        for c in 0..n2 {
+            let lc = nalgebra::DMatrix::from_row_slice(
+                dy,
+                dy,
+                &self.l_y[c * dy * dy..(c + 1) * dy * dy],
+            );
+            for e in 0..n2 {
+                let pe = nalgebra::DMatrix::from_row_slice(
+                    dy,
+                    dy,
+                    &self.p_inv[e * dy * dy..(e + 1) * dy * dy],
+                );
+                let mce = &pe * &lc;
+                let base = (c * n2 + e) * dy * nq;
+                for j in 0..nq {
+                    let mut n2sum = 0.0;
+                    for t in 0..dy {
+                        let v: f64 = (0..dy).map(|q| mce[(t, q)] * zs[j * dy + q]).sum();
+                        cz[base + t * nq + j] = v;
+                        n2sum += v * v;
+                    }
+                    cz2[(c * n2 + e) * nq + j] = n2sum;
+                }
+            }
+        }
+        Quad {
+            nodes,
+            nq,
+            qw,
+            cz,
+            cz2,
+        }
+    }
+
+    /// Quadrature JS with adaptive refinement (see [`JsMethod::Quadrature`]).
+    fn js_adaptive(&self, sc: &mut Scratch) -> f64 {
+        let bound = |j: f64| 0.002f64.max(0.02 * j);
+        if self.levels.len() == 1 {
+            return self.js_quadrature(&self.levels[0], sc);
+        }
+        let mut prev = self.js_quadrature(&self.levels[0], sc);
+        let mut cur = self.js_quadrature(&self.levels[1], sc);
+        for q in &self.levels[2..] {
+            if (cur - prev).abs() <= 0.25 * bound(cur) {
+                break;
+            }
+            prev = cur;
+            cur = self.js_quadrature(q, sc);
+        }
+        cur
+    }
+
+    /// Quadrature rules in use: nodes per dimension, coarsest first.
+    pub fn quadrature_levels(&self) -> Vec<usize> {
+        self.levels.iter().map(|q| q.nodes).collect()
+    }
+
+    /// Scores f (weights `wf`, means `mf`, row-major K×dy) against g.
+    #[allow(clippy::too_many_arguments)]
+    pub fn score(
+        &self,
+        wf: &[f64],
+        mf: &[f64],
+        wg: &[f64],
+        mg: &[f64],
+        which: Which,
+        key: u64,
+        sc: &mut Scratch,
+    ) -> FrameScore {
+        sc.w.clear();
+        sc.w.extend_from_slice(wf);
+        sc.w.extend_from_slice(wg);
+        sc.m.clear();
+        sc.m.extend_from_slice(mf);
+        sc.m.extend_from_slice(mg);
+        self.score_loaded(which, key, sc)
+    }
+
+    /// Scores the mixtures already in `sc.w` and `sc.m` ([f; g]).
+    fn score_loaded(&self, which: Which, key: u64, sc: &mut Scratch) -> FrameScore {
+        let js = if which.js {
+            match self.js {
+                JsMethod::Quadrature { .. } => self.js_adaptive(sc),
+                JsMethod::MonteCarlo { samples, seed } => self.js_mc(sc, samples, seed ^ key),
+            }
+        } else {
+            f64::NAN
+        };
+        let w2 = if which.w2 { self.mw2(sc) } else { f64::NAN };
+        FrameScore { js, w2 }
+    }
+
+    /// MW2 = sqrt(min over couplings of Σ P_kl (|m_k − m_l|² + Bures²(C_k, C_l))).
+    fn mw2(&self, sc: &mut Scratch) -> f64 {
+        let (k, dy) = (self.k, self.dy);
+        sc.cost.resize(k * k, 0.0);
+        for a in 0..k {
+            for b in 0..k {
+                let mut d2 = 0.0;
+                for t in 0..dy {
+                    let diff = sc.m[a * dy + t] - sc.m[(k + b) * dy + t];
+                    d2 += diff * diff;
+                }
+                sc.cost[a * k + b] = d2 + self.bures[a * k + b];
+            }
+        }
+        let (wf, wg) = sc.w.split_at(k);
+        sc.emd.solve(wf, wg, &sc.cost).max(0.0).sqrt()
+    }
+
+    /// JS by tensor Gauss–Hermite quadrature over every component of f and g.
+    fn js_quadrature(&self, quad: &Quad, sc: &mut Scratch) -> f64 {
+        let (k, dy, nq) = (self.k, self.dy, quad.nq);
+        let n2 = 2 * k;
+        sc.terms.resize(n2 * nq, 0.0);
+        let mut total = 0.0;
+        let mut b = [0.0f64; 4];
+        for c in 0..n2 {
+            let wc = sc.w[c];
+            if wc < 1e-14 {
+                continue;
+            }
+            // terms[e][j] = log w_e + log N_e(y_cj)
+            for e in 0..n2 {
+                let we = sc.w[e];
+                let row = &mut sc.terms[e * nq..(e + 1) * nq];
+                if we <= 0.0 {
+                    row.iter_mut().for_each(|t| *t = f64::NEG_INFINITY);
+                    continue;
+                }
+                let p = &self.p_inv[e * dy * dy..(e + 1) * dy * dy];
+                let mut bb = 0.0;
+                for t in 0..dy {
+                    let mut s = 0.0;
+                    for q in 0..dy {
+                        s += p[t * dy + q] * (sc.m[c * dy + q] - sc.m[e * dy + q]);
+                    }
+                    b[t] = s;
+                    bb += s * s;
+                }
+                let base = (c * n2 + e) * dy * nq;
+                let cz2 = &quad.cz2[(c * n2 + e) * nq..(c * n2 + e + 1) * nq];
+                let off = we.ln() + self.lognorm[e] - 0.5 * bb;
+                for (j, t) in row.iter_mut().enumerate() {
+                    *t = off - 0.5 * cz2[j];
+                }
+                for (tdim, &bt) in b.iter().enumerate().take(dy) {
+                    let cz = &quad.cz[base + tdim * nq..base + (tdim + 1) * nq];
+                    for (t, z) in row.iter_mut().zip(cz) {
+                        *t -= bt * z;
+                    }
+                }
+            }
+            // JS = ln 2 − E_m[H(π)], π = f / (f + g), H the binary entropy (nats), and
+            // E_m = ½ E_f + ½ E_g: a bounded, smooth integrand, so a few nodes suffice and a
+            // narrow component of one mixture cannot drive the estimate out of [0, ln 2] (as
+            // it can for the Hershey–Olsen form E_f[log f − log m], unbounded below).
+            let mut acc = 0.0;
+            for j in 0..nq {
+                let lf = lse_col(&sc.terms, nq, j, 0, k);
+                let lg = lse_col(&sc.terms, nq, j, k, n2);
+                acc += quad.qw[j] * binary_entropy_logit(lf - lg);
+            }
+            total += 0.5 * wc * acc;
+        }
+        (std::f64::consts::LN_2 - total).clamp(0.0, std::f64::consts::LN_2)
+    }
+
+    /// JS by plain Monte Carlo, as in the study.
+    fn js_mc(&self, sc: &mut Scratch, n: usize, seed: u64) -> f64 {
+        let (k, dy) = (self.k, self.dy);
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        let mut total = 0.0;
+        for side in 0..2 {
+            let comps = if side == 0 { 0..k } else { k..2 * k };
+            let mut acc = 0.0;
+            for _ in 0..n {
+                // Pick a component by its weight, then y = m + L z.
+                let mut u: f64 = rng.random();
+                let mut c = comps.end - 1;
+                for cc in comps.clone() {
+                    if u < sc.w[cc] {
+                        c = cc;
+                        break;
+                    }
+                    u -= sc.w[cc];
+                }
+                sc.samples.clear();
+                let z: [f64; 4] = std::array::from_fn(|_| rng.sample(StandardNormal));
+                let l = &self.l_y[c * dy * dy..(c + 1) * dy * dy];
+                for t in 0..dy {
+                    let mut v = sc.m[c * dy + t];
+                    for q in 0..=t {
+                        v += l[t * dy + q] * z[q];
+                    }
+                    sc.samples.push(v);
+                }
+                let lf = self.mixture_logpdf(sc, 0..k);
+                let lg = self.mixture_logpdf(sc, k..2 * k);
+                let lm = logaddexp(lf, lg) - std::f64::consts::LN_2;
+                acc += if side == 0 { lf - lm } else { lg - lm };
+            }
+            total += 0.5 * acc / n as f64;
+        }
+        total.clamp(0.0, std::f64::consts::LN_2)
+    }
+
+    fn mixture_logpdf(&self, sc: &Scratch, comps: std::ops::Range<usize>) -> f64 {
+        let dy = self.dy;
+        let y = &sc.samples;
+        let mut terms = [f64::NEG_INFINITY; 64];
+        let mut n = 0;
+        for e in comps {
+            let p = &self.p_inv[e * dy * dy..(e + 1) * dy * dy];
+            let mut q = 0.0;
+            for t in 0..dy {
+                let mut s = 0.0;
+                for r in 0..dy {
+                    s += p[t * dy + r] * (y[r] - sc.m[e * dy + r]);
+                }
+                q += s * s;
+            }
+            terms[n] = sc.w[e].ln() + self.lognorm[e] - 0.5 * q;
+            n += 1;
+        }
+        lse(&terms[..n])
+    }
+}
+
+#[inline]
+fn logaddexp(a: f64, b: f64) -> f64 {
+    let m = a.max(b);
+    if m == f64::NEG_INFINITY {
+        return m;
+    }
+    m + ((a - m).exp() + (b - m).exp()).ln()
+}
+
+#[inline]
+fn lse(v: &[f64]) -> f64 {
+    let m = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if m == f64::NEG_INFINITY {
+        return m;
+    }
+    m + v.iter().map(|x| (x - m).exp()).sum::<f64>().ln()
+}
+
+/// log Σ_e exp(terms[e][j]) over rows e in `from..to`.
+#[inline]
+fn lse_col(terms: &[f64], nq: usize, j: usize, from: usize, to: usize) -> f64 {
+    let mut m = f64::NEG_INFINITY;
+    for e in from..to {
+        m = m.max(terms[e * nq + j]);
+    }
+    if m == f64::NEG_INFINITY {
+        return m;
+    }
+    let mut s = 0.0;
+    for e in from..to {
+        s += (terms[e * nq + j] - m).exp();
+    }
+    m + s.ln()
+}
+
+/// Binary entropy H(p) in nats of p = σ(d) = 1 / (1 + e^−d), stable for any d (±∞ give 0).
+#[inline]
+fn binary_entropy_logit(d: f64) -> f64 {
+    if d.is_nan() {
+        return 0.0;
+    }
+    let a = d.abs();
+    if a > 745.0 {
+        return 0.0;
+    }
+    // With q = σ(−|d|) ≤ ½: H = q·softplus(|d|) + (1 − q)·softplus(−|d|).
+    let e = (-a).exp();
+    let q = e / (1.0 + e);
+    let sp_neg = e.ln_1p(); // softplus(−|d|) = ln(1 + e^−|d|)
+    q * (a + sp_neg) + (1.0 - q) * sp_neg
+}

@@ -1,0 +1,257 @@
+//! Exact optimal transport between two small discrete distributions: the transportation
+//! simplex (northwest-corner start, MODI potentials, cycle pivots).
+//!
+//! Written by hand because the per-frame problem is tiny (K×K, K ≈ 4–12) and must be solved
+//! ~10⁵ times a second without allocation; the Rust LP crates are general-purpose solvers that
+//! allocate per call and are far slower at this size, and Sinkhorn would not be exact.
+
+/// Reusable buffers for [`Emd::solve`].
+#[derive(Debug, Clone, Default)]
+pub struct Emd {
+    basis: Vec<(usize, usize)>,
+    flow: Vec<f64>,
+    is_basic: Vec<bool>,
+    u: Vec<f64>,
+    v: Vec<f64>,
+    known: Vec<bool>,
+    adj: Vec<Vec<usize>>,
+    parent: Vec<usize>,
+    queue: Vec<usize>,
+    ra: Vec<f64>,
+    rb: Vec<f64>,
+    /// Pivots of the last solve.
+    pub pivots: usize,
+}
+
+impl Emd {
+    /// Minimum of Σ P_ij c_ij over P ≥ 0 with row sums `a` and column sums `b` (`cost` is
+    /// row-major m×n). `b` is rescaled to the total of `a` (they agree up to rounding).
+    pub fn solve(&mut self, a: &[f64], b: &[f64], cost: &[f64]) -> f64 {
+        let (m, n) = (a.len(), b.len());
+        debug_assert_eq!(cost.len(), m * n);
+        let sa: f64 = a.iter().sum();
+        let sb: f64 = b.iter().sum();
+        self.ra.clear();
+        self.ra.extend_from_slice(a);
+        self.rb.clear();
+        self.rb.extend(b.iter().map(|x| x * sa / sb));
+        // Northwest corner: m + n − 1 basic cells forming a spanning tree.
+        self.basis.clear();
+        self.flow.clear();
+        self.is_basic.clear();
+        self.is_basic.resize(m * n, false);
+        let (mut i, mut j) = (0, 0);
+        loop {
+            let x = self.ra[i].min(self.rb[j]).max(0.0);
+            self.basis.push((i, j));
+            self.flow.push(x);
+            self.is_basic[i * n + j] = true;
+            self.ra[i] -= x;
+            self.rb[j] -= x;
+            if i == m - 1 && j == n - 1 {
+                break;
+            }
+            if j == n - 1 || (i < m - 1 && self.ra[i] <= self.rb[j]) {
+                i += 1;
+            } else {
+                j += 1;
+            }
+        }
+        let scale = cost.iter().fold(0.0f64, |s, c| s.max(c.abs())).max(1e-300);
+        self.pivots = 0;
+        let max_pivots = 50 * (m * n).max(4);
+        while self.pivots < max_pivots {
+            self.potentials(m, n, cost);
+            // Entering cell: most negative reduced cost.
+            let mut best = (usize::MAX, -1e-13 * scale);
+            for i in 0..m {
+                for j in 0..n {
+                    if !self.is_basic[i * n + j] {
+                        let r = cost[i * n + j] - self.u[i] - self.v[j];
+                        if r < best.1 {
+                            best = (i * n + j, r);
+                        }
+                    }
+                }
+            }
+            if best.0 == usize::MAX {
+                break;
+            }
+            self.pivot(best.0 / n, best.0 % n, m, n);
+            self.pivots += 1;
+        }
+        self.basis
+            .iter()
+            .zip(&self.flow)
+            .map(|(&(i, j), x)| x * cost[i * n + j])
+            .sum()
+    }
+
+    /// Dual potentials (u, v) of the current basis, u_0 = 0.
+    fn potentials(&mut self, m: usize, n: usize, cost: &[f64]) {
+        self.build_adjacency(m, n);
+        self.u.clear();
+        self.u.resize(m, 0.0);
+        self.v.clear();
+        self.v.resize(n, 0.0);
+        self.known.clear();
+        self.known.resize(m + n, false);
+        self.known[0] = true;
+        self.queue.clear();
+        self.queue.push(0);
+        let mut head = 0;
+        while head < self.queue.len() {
+            let node = self.queue[head];
+            head += 1;
+            for &e in &self.adj[node] {
+                let (i, j) = self.basis[e];
+                let other = if node < m { m + j } else { i };
+                if self.known[other] {
+                    continue;
+                }
+                if other >= m {
+                    self.v[j] = cost[i * n + j] - self.u[i];
+                } else {
+                    self.u[i] = cost[i * n + j] - self.v[j];
+                }
+                self.known[other] = true;
+                self.queue.push(other);
+            }
+        }
+    }
+
+    fn build_adjacency(&mut self, m: usize, n: usize) {
+        self.adj.resize_with(m + n, Vec::new);
+        for a in &mut self.adj[..m + n] {
+            a.clear();
+        }
+        for (e, &(i, j)) in self.basis.iter().enumerate() {
+            self.adj[i].push(e);
+            self.adj[m + j].push(e);
+        }
+    }
+
+    /// Brings cell (i, j) into the basis along its cycle and drops a blocking cell.
+    fn pivot(&mut self, i: usize, j: usize, m: usize, n: usize) {
+        // Tree path from column node j to row node i.
+        self.build_adjacency(m, n);
+        self.parent.clear();
+        self.parent.resize(m + n, usize::MAX);
+        let start = m + j;
+        self.queue.clear();
+        self.queue.push(start);
+        self.known.clear();
+        self.known.resize(m + n, false);
+        self.known[start] = true;
+        let mut head = 0;
+        while head < self.queue.len() {
+            let node = self.queue[head];
+            head += 1;
+            if node == i {
+                break;
+            }
+            for &e in &self.adj[node] {
+                let (bi, bj) = self.basis[e];
+                let other = if node < m { m + bj } else { bi };
+                if !self.known[other] {
+                    self.known[other] = true;
+                    self.parent[other] = e;
+                    self.queue.push(other);
+                }
+            }
+        }
+        // Walk back from row i to column j; edges alternate −, +, −, ... starting at the edge
+        // that touches row i... the cell adjacent to the entering cell on the row side.
+        let mut path: Vec<usize> = Vec::with_capacity(m + n);
+        let mut node = i;
+        while node != start {
+            let e = self.parent[node];
+            path.push(e);
+            let (bi, bj) = self.basis[e];
+            node = if node < m { m + bj } else { bi };
+        }
+        // path[0] shares row i with the entering cell: it gets −; then alternate.
+        let mut theta = f64::INFINITY;
+        let mut leave = usize::MAX;
+        for (k, &e) in path.iter().enumerate() {
+            if k % 2 == 0 && self.flow[e] < theta {
+                theta = self.flow[e];
+                leave = e;
+            }
+        }
+        for (k, &e) in path.iter().enumerate() {
+            if k % 2 == 0 {
+                self.flow[e] -= theta;
+            } else {
+                self.flow[e] += theta;
+            }
+        }
+        let (li, lj) = self.basis[leave];
+        self.is_basic[li * n + lj] = false;
+        self.basis[leave] = (i, j);
+        self.flow[leave] = theta;
+        self.is_basic[i * n + j] = true;
+    }
+
+    /// Dual potentials of the last solve (for optimality certificates in tests).
+    pub fn duals(&self) -> (&[f64], &[f64]) {
+        (&self.u, &self.v)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::rngs::Xoshiro256PlusPlus;
+    use rand::{RngExt, SeedableRng};
+
+    #[test]
+    fn optimal_by_duality_on_random_problems() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(9);
+        let mut emd = Emd::default();
+        for trial in 0..500 {
+            let m = 1 + trial % 9;
+            let n = 1 + (trial / 9) % 9;
+            let mut a: Vec<f64> = (0..m).map(|_| rng.random::<f64>() + 1e-3).collect();
+            let mut b: Vec<f64> = (0..n).map(|_| rng.random::<f64>() + 1e-3).collect();
+            // Some exact ties and zero masses, as mixtures give.
+            if trial % 7 == 0 {
+                a[0] = 0.0;
+                b[n - 1] = 0.0;
+                a.push(0.5);
+                b.push(0.5);
+            }
+            let sa: f64 = a.iter().sum();
+            let sb: f64 = b.iter().sum();
+            a.iter_mut().for_each(|x| *x /= sa);
+            b.iter_mut().for_each(|x| *x /= sb);
+            let (m, n) = (a.len(), b.len());
+            let cost: Vec<f64> = (0..m * n)
+                .map(|_| (rng.random::<f64>() * 4.0).floor())
+                .collect();
+            let primal = emd.solve(&a, &b, &cost);
+            let (u, v) = emd.duals();
+            let dual: f64 = a.iter().zip(u).map(|(x, y)| x * y).sum::<f64>()
+                + b.iter().zip(v).map(|(x, y)| x * y).sum::<f64>();
+            assert!(
+                (primal - dual).abs() < 1e-12,
+                "trial {trial}: {primal} vs {dual}"
+            );
+            for i in 0..m {
+                for j in 0..n {
+                    assert!(cost[i * n + j] - u[i] - v[j] > -1e-12, "trial {trial}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn hand_cases() {
+        let mut emd = Emd::default();
+        // Identity transport is free.
+        let c = [0.0, 1.0, 1.0, 0.0];
+        assert_eq!(emd.solve(&[0.3, 0.7], &[0.3, 0.7], &c), 0.0);
+        // Moving 0.2 of mass across costs 0.2.
+        assert!((emd.solve(&[0.5, 0.5], &[0.3, 0.7], &c) - 0.2).abs() < 1e-15);
+    }
+}
