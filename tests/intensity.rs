@@ -300,8 +300,20 @@ fn quadrature_accuracy_on_a_fitted_model() {
         },
     )
     .unwrap();
+    let mc = Scorer::new(
+        &g,
+        20,
+        [5, 15],
+        [20, 23],
+        JsMethod::MonteCarloEntropy {
+            samples: 1_000_000,
+            seed: 1,
+        },
+    )
+    .unwrap();
     let mut sc = Scratch::default();
     let (mut n, mut worst, mut max_js) = (0, 0.0f64, 0.0f64);
+    let (mut checked_mc, mut over) = (0, 0);
     for p in &pairs {
         for i in cf_scan::features::window_ends(p, &spec, 0.2, false)
             .into_iter()
@@ -311,7 +323,22 @@ fn quadrature_accuracy_on_a_fitted_model() {
             cf_scan::features::write_cond(p, &spec, i, &mut x);
             let a = def.score(&x, BOTH, 0, &mut sc);
             let b = exact.score(&x, BOTH, 0, &mut sc);
-            let e = (a.js - b.js).abs() / 0.002f64.max(0.02 * b.js);
+            // Reference: the 16-node rule where it agrees with the default to half the bound,
+            // else bounded Monte Carlo with 10^6 draws (sd <= 3.5e-4).
+            let bound = |j: f64| 0.002f64.max(0.02 * j);
+            let mut reference = b.js;
+            if (a.js - b.js).abs() > 0.5 * bound(b.js) {
+                reference = mc.score(&x, BOTH, n as u64, &mut sc).js;
+                checked_mc += 1;
+            }
+            let e = (a.js - reference).abs() / bound(reference);
+            if e > 1.0 {
+                eprintln!(
+                    "frame {n}: default {:.5} 16-node {:.5} reference {:.5}",
+                    a.js, b.js, reference
+                );
+                over += 1;
+            }
             worst = worst.max(e);
             max_js = max_js.max(b.js);
             assert!((a.w2 - b.w2).abs() < 1e-12);
@@ -322,6 +349,9 @@ fn quadrature_accuracy_on_a_fitted_model() {
     assert!(
         max_js > 0.01,
         "model shows no interaction at all ({max_js})"
+    );
+    eprintln!(
+        "{n} frames, {checked_mc} checked by Monte Carlo, {over} over the bound, worst {worst:.2} x the bound"
     );
     assert!(worst <= 1.0, "worst error is {worst} x the bound");
 }

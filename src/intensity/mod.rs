@@ -134,14 +134,19 @@ impl Conditional {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum JsMethod {
     /// Deterministic tensor Gauss–Hermite quadrature with `nodes` points per dimension per
-    /// component (default 3: 27 points per component in 3-D). With `adaptive`, each frame is
-    /// also estimated with `nodes − 1` points per dimension, and where the two disagree by more
-    /// than a quarter of the accuracy bound max(0.002, 2 %), the frame is recomputed with more
-    /// nodes until successive estimates agree.
+    /// component (default 3: 27 points per component in 3-D). With `adaptive`, the same nodes
+    /// also give the Hershey–Olsen form ½E_f[log f/m] + ½E_g[log g/m], which equals the bounded
+    /// form ln 2 − E_m[H] exactly but reacts differently to an under-resolved integrand: where
+    /// the two disagree by more than a quarter of the accuracy bound max(0.002, 2 %), the frame
+    /// is recomputed with more nodes (5, 8, 12) until they agree.
     Quadrature { nodes: usize, adaptive: bool },
     /// Monte Carlo as in the study (Hershey & Olsen): `samples` draws from each of f and g,
     /// seeded per frame.
     MonteCarlo { samples: usize, seed: u64 },
+    /// Monte Carlo of the bounded form JS = ln 2 − E_m[H(f / (f + g))] with `samples` draws
+    /// from m = (f + g) / 2: the integrand lies in [0, ln 2], so the error is at most
+    /// 0.35 / sqrt(samples) standard deviations (a reference estimator).
+    MonteCarloEntropy { samples: usize, seed: u64 },
 }
 
 impl Default for JsMethod {
@@ -335,7 +340,7 @@ impl MixtureScorer {
                 ));
             }
             let list: Vec<usize> = if adaptive {
-                let mut v = vec![nodes.saturating_sub(1).max(1), nodes];
+                let mut v = vec![nodes];
                 for extra in [2, 5, 9] {
                     v.push((nodes + extra).min(20));
                 }
@@ -406,19 +411,16 @@ impl MixtureScorer {
     /// Quadrature JS with adaptive refinement (see [`JsMethod::Quadrature`]).
     fn js_adaptive(&self, sc: &mut Scratch) -> f64 {
         let bound = |j: f64| 0.002f64.max(0.02 * j);
-        if self.levels.len() == 1 {
-            return self.js_quadrature(&self.levels[0], sc);
-        }
-        let mut prev = self.js_quadrature(&self.levels[0], sc);
-        let mut cur = self.js_quadrature(&self.levels[1], sc);
-        for q in &self.levels[2..] {
-            if (cur - prev).abs() <= 0.25 * bound(cur) {
+        let mut js = 0.0;
+        for (i, q) in self.levels.iter().enumerate() {
+            let (bounded, ho) = self.js_quadrature(q, sc);
+            js = bounded;
+            let agree = (bounded - ho).abs() <= 0.25 * bound(bounded);
+            if agree || i + 1 == self.levels.len() {
                 break;
             }
-            prev = cur;
-            cur = self.js_quadrature(q, sc);
         }
-        cur
+        js
     }
 
     /// Quadrature rules in use: nodes per dimension, coarsest first.
@@ -453,6 +455,9 @@ impl MixtureScorer {
             match self.js {
                 JsMethod::Quadrature { .. } => self.js_adaptive(sc),
                 JsMethod::MonteCarlo { samples, seed } => self.js_mc(sc, samples, seed ^ key),
+                JsMethod::MonteCarloEntropy { samples, seed } => {
+                    self.js_mc_entropy(sc, samples, seed ^ key)
+                }
             }
         } else {
             f64::NAN
@@ -480,11 +485,14 @@ impl MixtureScorer {
     }
 
     /// JS by tensor Gauss–Hermite quadrature over every component of f and g.
-    fn js_quadrature(&self, quad: &Quad, sc: &mut Scratch) -> f64 {
+    /// Returns the bounded estimate (clamped to [0, ln 2]) and the Hershey–Olsen estimate at the
+    /// same nodes (unclamped; −∞ where a density underflows).
+    fn js_quadrature(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
         let (k, dy, nq) = (self.k, self.dy, quad.nq);
         let n2 = 2 * k;
         sc.terms.resize(n2 * nq, 0.0);
         let mut total = 0.0;
+        let mut total_ho = 0.0;
         let mut b = [0.0f64; 4];
         for c in 0..n2 {
             let wc = sc.w[c];
@@ -527,14 +535,22 @@ impl MixtureScorer {
             // narrow component of one mixture cannot drive the estimate out of [0, ln 2] (as
             // it can for the Hershey–Olsen form E_f[log f − log m], unbounded below).
             let mut acc = 0.0;
+            let mut acc_ho = 0.0;
             for j in 0..nq {
                 let lf = lse_col(&sc.terms, nq, j, 0, k);
                 let lg = lse_col(&sc.terms, nq, j, k, n2);
                 acc += quad.qw[j] * binary_entropy_logit(lf - lg);
+                // log(own / m) = ln 2 − softplus(other − own)
+                let d = if c < k { lg - lf } else { lf - lg };
+                acc_ho += quad.qw[j] * (std::f64::consts::LN_2 - softplus(d));
             }
             total += 0.5 * wc * acc;
+            total_ho += 0.5 * wc * acc_ho;
         }
-        (std::f64::consts::LN_2 - total).clamp(0.0, std::f64::consts::LN_2)
+        (
+            (std::f64::consts::LN_2 - total).clamp(0.0, std::f64::consts::LN_2),
+            total_ho,
+        )
     }
 
     /// JS by plain Monte Carlo, as in the study.
@@ -574,6 +590,40 @@ impl MixtureScorer {
             total += 0.5 * acc / n as f64;
         }
         total.clamp(0.0, std::f64::consts::LN_2)
+    }
+
+    /// JS = ln 2 − E_m[H(π)] by Monte Carlo from m.
+    fn js_mc_entropy(&self, sc: &mut Scratch, n: usize, seed: u64) -> f64 {
+        let (k, dy) = (self.k, self.dy);
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+        let mut acc = 0.0;
+        for _ in 0..n {
+            // m: f or g with probability ½, then a component by weight.
+            let side = if rng.random::<bool>() { 0 } else { k };
+            let mut u: f64 = rng.random();
+            let mut c = side + k - 1;
+            for cc in side..side + k {
+                if u < sc.w[cc] {
+                    c = cc;
+                    break;
+                }
+                u -= sc.w[cc];
+            }
+            let z: [f64; 4] = std::array::from_fn(|_| rng.sample(StandardNormal));
+            let l = &self.l_y[c * dy * dy..(c + 1) * dy * dy];
+            sc.samples.clear();
+            for t in 0..dy {
+                let mut v = sc.m[c * dy + t];
+                for q in 0..=t {
+                    v += l[t * dy + q] * z[q];
+                }
+                sc.samples.push(v);
+            }
+            let lf = self.mixture_logpdf(sc, 0..k);
+            let lg = self.mixture_logpdf(sc, k..2 * k);
+            acc += binary_entropy_logit(lf - lg);
+        }
+        (std::f64::consts::LN_2 - acc / n as f64).clamp(0.0, std::f64::consts::LN_2)
     }
 
     fn mixture_logpdf(&self, sc: &Scratch, comps: std::ops::Range<usize>) -> f64 {
@@ -648,4 +698,16 @@ fn binary_entropy_logit(d: f64) -> f64 {
     let q = e / (1.0 + e);
     let sp_neg = e.ln_1p(); // softplus(−|d|) = ln(1 + e^−|d|)
     q * (a + sp_neg) + (1.0 - q) * sp_neg
+}
+
+/// ln(1 + e^x), stable.
+#[inline]
+fn softplus(x: f64) -> f64 {
+    if x > 30.0 {
+        x
+    } else if x.is_nan() {
+        f64::INFINITY
+    } else {
+        x.exp().ln_1p()
+    }
 }

@@ -1,0 +1,124 @@
+//! Benchmark: interaction-intensity scoring speed and EM fit time.
+//!
+//! `cargo run --release --example bench_intensity [-- FRAMES.parquet|pairs_long.csv ...]`
+//! Without inputs it generates a synthetic highD recording. It fits the default model
+//! (K = 6) on up to 50,000 windows and times the fit, then scores every frame on one thread
+//! (frames/s per core) for w2 alone, js alone (default adaptive quadrature, fixed 3-node
+//! quadrature, and the study's Monte Carlo with 256 draws) and both.
+
+use std::time::Instant;
+
+use cf_scan::features::{WindowSpec, training_windows, window_ends, write_cond};
+use cf_scan::ingest::{IngestOptions, read_input, resolve};
+use cf_scan::intensity::{JsMethod, Scorer, Scratch, Which};
+use cf_scan::model::{FitOptions, fit};
+use cf_scan::pairs::Pair;
+
+fn main() {
+    let args: Vec<std::path::PathBuf> = std::env::args().skip(1).map(Into::into).collect();
+    let tmp = std::env::temp_dir().join(format!("cf-scan-bench-int-{}", std::process::id()));
+    let inputs = if args.is_empty() {
+        let o = cf_scan::synth::SynthOptions {
+            minutes: 10.0,
+            ..Default::default()
+        };
+        cf_scan::synth::generate(&tmp, &o, |_| {}).expect("synth");
+        vec![tmp.clone()]
+    } else {
+        args
+    };
+    let resolved = resolve(&inputs).expect("inputs");
+    let opts = IngestOptions::default();
+    let mut pairs: Vec<Pair> = Vec::new();
+    for i in &resolved.inputs {
+        pairs.extend(read_input(i, &opts).expect("read").pairs);
+    }
+    let spec = WindowSpec::default();
+    let refs: Vec<&Pair> = pairs.iter().collect();
+    let mut data = training_windows(&refs, &spec, 0.2);
+    data.truncate(50_000 * spec.dim());
+    let n = data.len() / spec.dim();
+    let t = Instant::now();
+    let (g, rep) = fit(&data, spec.dim(), &FitOptions::default()).expect("fit");
+    println!(
+        "EM fit: {n} windows, K = {}, {} restarts, {} iterations (kept run): {:.2} s on {} threads, mean log-likelihood {:.3}",
+        rep.components,
+        FitOptions::default().n_init,
+        rep.iterations,
+        t.elapsed().as_secs_f64(),
+        rayon::current_num_threads(),
+        rep.mean_log_likelihood
+    );
+    let mut xs: Vec<f64> = Vec::new();
+    for p in &pairs {
+        for i in window_ends(p, &spec, 0.2, false) {
+            let mut x = vec![0.0; spec.cond_dim()];
+            write_cond(p, &spec, i, &mut x);
+            xs.extend(x);
+        }
+    }
+    let frames = xs.len() / spec.cond_dim();
+    println!("scoring {frames} frames on one core:");
+    let b = spec.blocks();
+    let cases: [(&str, JsMethod, Which); 5] = [
+        (
+            "w2 alone",
+            JsMethod::default(),
+            Which {
+                js: false,
+                w2: true,
+            },
+        ),
+        (
+            "js alone (adaptive quadrature, default)",
+            JsMethod::default(),
+            Which {
+                js: true,
+                w2: false,
+            },
+        ),
+        (
+            "js alone (3-node quadrature, no refinement)",
+            JsMethod::Quadrature {
+                nodes: 3,
+                adaptive: false,
+            },
+            Which {
+                js: true,
+                w2: false,
+            },
+        ),
+        (
+            "js alone (Monte Carlo, 256 draws)",
+            JsMethod::MonteCarlo {
+                samples: 256,
+                seed: 1,
+            },
+            Which {
+                js: true,
+                w2: false,
+            },
+        ),
+        (
+            "both (default)",
+            JsMethod::default(),
+            Which { js: true, w2: true },
+        ),
+    ];
+    for (name, method, which) in cases {
+        let s = Scorer::new(&g, spec.cond_dim(), b.s_lead, b.a_future, method).expect("scorer");
+        let mut sc = Scratch::default();
+        let t = Instant::now();
+        let mut sum = 0.0;
+        for (k, x) in xs.chunks_exact(spec.cond_dim()).enumerate() {
+            let r = s.score(x, which, k as u64, &mut sc);
+            sum += if which.js { r.js } else { r.w2 };
+        }
+        let secs = t.elapsed().as_secs_f64();
+        println!(
+            "  {name:45} {:>9.0} frames/s per core (checksum {sum:.4})",
+            frames as f64 / secs
+        );
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+}
