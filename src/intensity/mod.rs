@@ -182,6 +182,9 @@ pub struct Scratch {
     w: Vec<f64>,
     m: Vec<f64>,
     terms: Vec<f64>,
+    lf: Vec<f64>,
+    lg: Vec<f64>,
+    acc: Vec<f64>,
     cost: Vec<f64>,
     emd: ot::Emd,
     samples: Vec<f64>,
@@ -534,15 +537,20 @@ impl MixtureScorer {
             // E_m = ½ E_f + ½ E_g: a bounded, smooth integrand, so a few nodes suffice and a
             // narrow component of one mixture cannot drive the estimate out of [0, ln 2] (as
             // it can for the Hershey–Olsen form E_f[log f − log m], unbounded below).
+            // log f and log g at every node, column-wise so that the loops vectorise.
+            sc.lf.resize(nq, 0.0);
+            sc.lg.resize(nq, 0.0);
+            lse_rows(&sc.terms, nq, 0, k, &mut sc.lf, &mut sc.acc);
+            lse_rows(&sc.terms, nq, k, n2, &mut sc.lg, &mut sc.acc);
             let mut acc = 0.0;
             let mut acc_ho = 0.0;
             for j in 0..nq {
-                let lf = lse_col(&sc.terms, nq, j, 0, k);
-                let lg = lse_col(&sc.terms, nq, j, k, n2);
-                acc += quad.qw[j] * binary_entropy_logit(lf - lg);
+                let d = sc.lf[j] - sc.lg[j];
+                let (h, sp_pos, sp_neg) = entropy_and_softplus(d);
+                acc += quad.qw[j] * h;
                 // log(own / m) = ln 2 − softplus(other − own)
-                let d = if c < k { lg - lf } else { lf - lg };
-                acc_ho += quad.qw[j] * (std::f64::consts::LN_2 - softplus(d));
+                let sp = if c < k { sp_neg } else { sp_pos };
+                acc_ho += quad.qw[j] * (std::f64::consts::LN_2 - sp);
             }
             total += 0.5 * wc * acc;
             total_ho += 0.5 * wc * acc_ho;
@@ -666,23 +674,6 @@ fn lse(v: &[f64]) -> f64 {
     m + v.iter().map(|x| (x - m).exp()).sum::<f64>().ln()
 }
 
-/// log Σ_e exp(terms[e][j]) over rows e in `from..to`.
-#[inline]
-fn lse_col(terms: &[f64], nq: usize, j: usize, from: usize, to: usize) -> f64 {
-    let mut m = f64::NEG_INFINITY;
-    for e in from..to {
-        m = m.max(terms[e * nq + j]);
-    }
-    if m == f64::NEG_INFINITY {
-        return m;
-    }
-    let mut s = 0.0;
-    for e in from..to {
-        s += (terms[e * nq + j] - m).exp();
-    }
-    m + s.ln()
-}
-
 /// Binary entropy H(p) in nats of p = σ(d) = 1 / (1 + e^−d), stable for any d (±∞ give 0).
 #[inline]
 fn binary_entropy_logit(d: f64) -> f64 {
@@ -700,14 +691,133 @@ fn binary_entropy_logit(d: f64) -> f64 {
     q * (a + sp_neg) + (1.0 - q) * sp_neg
 }
 
-/// ln(1 + e^x), stable.
+/// exp(x) for x ≤ 0 (inputs above 0 are not needed here), relative error below 1e-11 (its
+/// results are summed and logged, where 1e-11 is far below the estimator's error), written
+/// so that loops over it vectorise: round-to-nearest by the 1.5·2⁵² trick, a degree-10
+/// polynomial on |r| ≤ ln2/2 and the exponent assembled from bits. Inputs below −708 give
+/// ~1e-308 instead of a denormal or 0, which no sum here can tell apart from 0.
+#[inline(always)]
+fn fast_exp(x: f64) -> f64 {
+    const LOG2E: f64 = std::f64::consts::LOG2_E;
+    const LN2_HI: f64 = 6.931_471_803_691_238e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    const SHIFT: f64 = 6_755_399_441_055_744.0; // 1.5 · 2^52
+    let x = x.clamp(-708.0, 0.0);
+    let kf = (x * LOG2E + SHIFT) - SHIFT;
+    let r = (x - kf * LN2_HI) - kf * LN2_LO;
+    // Taylor coefficients 1/n!, n = 10..1, by Horner.
+    let mut p = 1.0 / 3_628_800.0;
+    for c in [
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        p = p * r + c;
+    }
+    let bits = (((kf as i64) + 1023) as u64) << 52;
+    p * f64::from_bits(bits)
+}
+
+/// out[j] = log Σ_{e in from..to} exp(terms[e][j]), for every node j (−∞ when all are −∞).
 #[inline]
-fn softplus(x: f64) -> f64 {
-    if x > 30.0 {
-        x
-    } else if x.is_nan() {
-        f64::INFINITY
+fn lse_rows(terms: &[f64], nq: usize, from: usize, to: usize, out: &mut [f64], sum: &mut Vec<f64>) {
+    let out = &mut out[..nq];
+    out.fill(f64::NEG_INFINITY);
+    for e in from..to {
+        let row = &terms[e * nq..(e + 1) * nq];
+        for (o, t) in out.iter_mut().zip(row) {
+            *o = o.max(*t);
+        }
+    }
+    sum.clear();
+    sum.resize(nq, 0.0);
+    for e in from..to {
+        let row = &terms[e * nq..(e + 1) * nq];
+        for ((s, t), m) in sum.iter_mut().zip(row).zip(out.iter()) {
+            *s += fast_exp(t - m);
+        }
+    }
+    for (o, s) in out.iter_mut().zip(sum.iter()) {
+        if *o != f64::NEG_INFINITY {
+            *o += s.ln();
+        }
+    }
+}
+
+/// For d = log f − log g at a node: the binary entropy H(σ(d)) (nats), softplus(d) and
+/// softplus(−d), sharing one exp and one log1p. d = ±∞ gives H = 0; NaN (both −∞) gives 0 and
+/// infinite softplus, which flags the node to the refinement check.
+#[inline(always)]
+fn entropy_and_softplus(d: f64) -> (f64, f64, f64) {
+    if d.is_nan() {
+        return (0.0, f64::INFINITY, f64::INFINITY);
+    }
+    let a = d.abs();
+    let e = fast_exp(-a);
+    let sp_small = e.ln_1p(); // softplus(−|d|)
+    let q = e / (1.0 + e); // σ(−|d|)
+    let h = q * (a + sp_small) + (1.0 - q) * sp_small;
+    let (sp_pos, sp_neg) = if d >= 0.0 {
+        (d + sp_small, sp_small)
     } else {
-        x.exp().ln_1p()
+        (sp_small, a + sp_small)
+    };
+    if a == f64::INFINITY {
+        return (0.0, sp_pos, sp_neg);
+    }
+    (h, sp_pos, sp_neg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_exp_is_accurate() {
+        let mut worst = 0.0f64;
+        for i in 0..200_000 {
+            let x = -(i as f64) * 700.0 / 200_000.0;
+            let (a, b) = (fast_exp(x), x.exp());
+            worst = worst.max(((a - b) / b).abs());
+        }
+        assert!(worst < 1e-11, "{worst}");
+        assert_eq!(fast_exp(0.0), 1.0);
+        assert!(fast_exp(f64::NEG_INFINITY) < 1e-300);
+    }
+
+    #[test]
+    fn entropy_and_softplus_limits() {
+        let (h, sp, sn) = entropy_and_softplus(0.0);
+        assert!((h - std::f64::consts::LN_2).abs() < 1e-15);
+        assert!((sp - std::f64::consts::LN_2).abs() < 1e-15 && (sn - sp).abs() < 1e-15);
+        for d in [-3.0, -0.5, 0.7, 5.0] {
+            let p = 1.0 / (1.0 + (-d).exp());
+            let h_ref = -(p * p.ln() + (1.0 - p) * (1.0 - p).ln().max(-1e300));
+            let (h, sp, sn) = entropy_and_softplus(d);
+            if p < 1.0 {
+                assert!(
+                    (h - h_ref).abs() < 1e-12 * h_ref.max(1e-300) + 1e-300,
+                    "{d}: {h} vs {h_ref}"
+                );
+            }
+            assert!((sp - (1.0 + d.exp()).ln()).abs() < 1e-12 * sp.max(1.0));
+            assert!((sn - (1.0 + (-d).exp()).ln()).abs() < 1e-12 * sn.max(1.0));
+            assert!((h - binary_entropy_logit(d)).abs() < 1e-12);
+        }
+        for d in [-40.0, 50.0] {
+            assert!(
+                (entropy_and_softplus(d).0 - binary_entropy_logit(d)).abs()
+                    < 1e-12 * binary_entropy_logit(d)
+            );
+        }
+        assert_eq!(entropy_and_softplus(f64::INFINITY).0, 0.0);
+        assert_eq!(entropy_and_softplus(f64::NEG_INFINITY).0, 0.0);
     }
 }
