@@ -797,7 +797,7 @@ mod tests {
         let (h, sp, sn) = entropy_and_softplus(0.0);
         assert!((h - std::f64::consts::LN_2).abs() < 1e-15);
         assert!((sp - std::f64::consts::LN_2).abs() < 1e-15 && (sn - sp).abs() < 1e-15);
-        for d in [-3.0, -0.5, 0.7, 5.0] {
+        for d in [-3.0f64, -0.5, 0.7, 5.0] {
             let p = 1.0 / (1.0 + (-d).exp());
             let h_ref = -(p * p.ln() + (1.0 - p) * (1.0 - p).ln().max(-1e300));
             let (h, sp, sn) = entropy_and_softplus(d);
