@@ -355,3 +355,36 @@ fn quadrature_accuracy_on_a_fitted_model() {
     );
     assert!(worst <= 1.0, "worst error is {worst} x the bound");
 }
+
+#[test]
+fn monte_carlo_handles_long_futures() {
+    // Five future samples: Monte Carlo works; quadrature refuses with a clear message.
+    let c: Vec<Vec<f64>> = vec![
+        (0..25)
+            .map(|i| if i % 6 == 0 { 1.0 } else { 0.0 })
+            .collect(),
+    ];
+    let s = MixtureScorer::new(
+        &c,
+        &c,
+        5,
+        JsMethod::MonteCarlo {
+            samples: 1000,
+            seed: 1,
+        },
+    )
+    .unwrap();
+    let mut sc = Scratch::default();
+    let r = s.score(
+        &[1.0],
+        &[0.0; 5],
+        &[1.0],
+        &[0.5, 0.0, 0.0, 0.0, 0.0],
+        BOTH,
+        0,
+        &mut sc,
+    );
+    assert!((r.w2 - 0.5).abs() < 1e-12 && r.js > 0.0 && r.js < 0.1);
+    let e = MixtureScorer::new(&c, &c, 5, JsMethod::default()).unwrap_err();
+    assert!(e.contains("at most 4"), "{e}");
+}

@@ -188,6 +188,7 @@ pub struct Scratch {
     cost: Vec<f64>,
     emd: ot::Emd,
     samples: Vec<f64>,
+    zbuf: Vec<f64>,
 }
 
 /// Scores frames under one model.
@@ -563,33 +564,14 @@ impl MixtureScorer {
 
     /// JS by plain Monte Carlo, as in the study.
     fn js_mc(&self, sc: &mut Scratch, n: usize, seed: u64) -> f64 {
-        let (k, dy) = (self.k, self.dy);
+        let k = self.k;
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         let mut total = 0.0;
         for side in 0..2 {
             let comps = if side == 0 { 0..k } else { k..2 * k };
             let mut acc = 0.0;
             for _ in 0..n {
-                // Pick a component by its weight, then y = m + L z.
-                let mut u: f64 = rng.random();
-                let mut c = comps.end - 1;
-                for cc in comps.clone() {
-                    if u < sc.w[cc] {
-                        c = cc;
-                        break;
-                    }
-                    u -= sc.w[cc];
-                }
-                sc.samples.clear();
-                let z: [f64; 4] = std::array::from_fn(|_| rng.sample(StandardNormal));
-                let l = &self.l_y[c * dy * dy..(c + 1) * dy * dy];
-                for t in 0..dy {
-                    let mut v = sc.m[c * dy + t];
-                    for q in 0..=t {
-                        v += l[t * dy + q] * z[q];
-                    }
-                    sc.samples.push(v);
-                }
+                self.draw(sc, &mut rng, comps.clone());
                 let lf = self.mixture_logpdf(sc, 0..k);
                 let lg = self.mixture_logpdf(sc, k..2 * k);
                 let lm = logaddexp(lf, lg) - std::f64::consts::LN_2;
@@ -602,31 +584,13 @@ impl MixtureScorer {
 
     /// JS = ln 2 − E_m[H(π)] by Monte Carlo from m.
     fn js_mc_entropy(&self, sc: &mut Scratch, n: usize, seed: u64) -> f64 {
-        let (k, dy) = (self.k, self.dy);
+        let k = self.k;
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
         let mut acc = 0.0;
         for _ in 0..n {
             // m: f or g with probability ½, then a component by weight.
             let side = if rng.random::<bool>() { 0 } else { k };
-            let mut u: f64 = rng.random();
-            let mut c = side + k - 1;
-            for cc in side..side + k {
-                if u < sc.w[cc] {
-                    c = cc;
-                    break;
-                }
-                u -= sc.w[cc];
-            }
-            let z: [f64; 4] = std::array::from_fn(|_| rng.sample(StandardNormal));
-            let l = &self.l_y[c * dy * dy..(c + 1) * dy * dy];
-            sc.samples.clear();
-            for t in 0..dy {
-                let mut v = sc.m[c * dy + t];
-                for q in 0..=t {
-                    v += l[t * dy + q] * z[q];
-                }
-                sc.samples.push(v);
-            }
+            self.draw(sc, &mut rng, side..side + k);
             let lf = self.mixture_logpdf(sc, 0..k);
             let lg = self.mixture_logpdf(sc, k..2 * k);
             acc += binary_entropy_logit(lf - lg);
@@ -634,11 +598,39 @@ impl MixtureScorer {
         (std::f64::consts::LN_2 - acc / n as f64).clamp(0.0, std::f64::consts::LN_2)
     }
 
+    /// Draws one sample into `sc.samples` from the mixture of components `comps` (their
+    /// weights in `sc.w` sum to 1): a component by weight, then y = m + L z.
+    fn draw(&self, sc: &mut Scratch, rng: &mut Xoshiro256PlusPlus, comps: std::ops::Range<usize>) {
+        let dy = self.dy;
+        let mut u: f64 = rng.random();
+        let mut c = comps.end - 1;
+        for cc in comps {
+            if u < sc.w[cc] {
+                c = cc;
+                break;
+            }
+            u -= sc.w[cc];
+        }
+        sc.zbuf.clear();
+        sc.zbuf
+            .extend((0..dy).map(|_| rng.sample::<f64, _>(StandardNormal)));
+        let l = &self.l_y[c * dy * dy..(c + 1) * dy * dy];
+        sc.samples.clear();
+        for t in 0..dy {
+            let mut v = sc.m[c * dy + t];
+            for q in 0..=t {
+                v += l[t * dy + q] * sc.zbuf[q];
+            }
+            sc.samples.push(v);
+        }
+    }
+
+    /// log of the mixture density of components `comps` at `sc.samples` (streaming
+    /// log-sum-exp, any K).
     fn mixture_logpdf(&self, sc: &Scratch, comps: std::ops::Range<usize>) -> f64 {
         let dy = self.dy;
         let y = &sc.samples;
-        let mut terms = [f64::NEG_INFINITY; 64];
-        let mut n = 0;
+        let (mut m, mut sum) = (f64::NEG_INFINITY, 0.0);
         for e in comps {
             let p = &self.p_inv[e * dy * dy..(e + 1) * dy * dy];
             let mut q = 0.0;
@@ -649,10 +641,22 @@ impl MixtureScorer {
                 }
                 q += s * s;
             }
-            terms[n] = sc.w[e].ln() + self.lognorm[e] - 0.5 * q;
-            n += 1;
+            let t = sc.w[e].ln() + self.lognorm[e] - 0.5 * q;
+            if t == f64::NEG_INFINITY {
+                continue;
+            }
+            if t > m {
+                sum = sum * (m - t).exp() + 1.0;
+                m = t;
+            } else {
+                sum += (t - m).exp();
+            }
         }
-        lse(&terms[..n])
+        if m == f64::NEG_INFINITY {
+            m
+        } else {
+            m + sum.ln()
+        }
     }
 }
 
@@ -663,15 +667,6 @@ fn logaddexp(a: f64, b: f64) -> f64 {
         return m;
     }
     m + ((a - m).exp() + (b - m).exp()).ln()
-}
-
-#[inline]
-fn lse(v: &[f64]) -> f64 {
-    let m = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    if m == f64::NEG_INFINITY {
-        return m;
-    }
-    m + v.iter().map(|x| (x - m).exp()).sum::<f64>().ln()
 }
 
 /// Binary entropy H(p) in nats of p = σ(d) = 1 / (1 + e^−d), stable for any d (±∞ give 0).
