@@ -34,7 +34,7 @@ pub struct Args {
     /// JS estimator.
     #[arg(long, value_enum, default_value_t = JsArg::Quad)]
     js: JsArg,
-    /// Quadrature nodes per dimension (3: within 0.002 nats or 2 % of the exact value).
+    /// Quadrature nodes per dimension per component (refined per frame unless --no-refine).
     #[arg(long, default_value_t = 3)]
     js_nodes: usize,
     /// Quadrature without the per-frame accuracy check and refinement.
