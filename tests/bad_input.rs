@@ -90,7 +90,7 @@ fn bad_highd_inputs() {
         t.truncate(t.rfind(',').unwrap());
         t
     });
-    fails(&[&d], "01_tracks.csv", "01_tracks.csv");
+    fails(&[&d], "01_tracks.csv", "is incomplete");
 
     // An empty directory.
     let empty = tmp.path().join("empty");

@@ -255,11 +255,6 @@ impl Scorer {
         })
     }
 
-    /// Number of components K.
-    pub fn components(&self) -> usize {
-        self.mix.k
-    }
-
     /// Scores the frame whose conditioning vector (s_foll, s_lead, a_hist in model order) is
     /// `x`. `key` seeds Monte Carlo (ignored by quadrature).
     pub fn score(&self, x: &[f64], which: Which, key: u64, sc: &mut Scratch) -> FrameScore {
@@ -284,7 +279,6 @@ impl Scorer {
 /// squared norms.
 #[derive(Debug, Clone)]
 struct Quad {
-    nodes: usize,
     nq: usize,
     qw: Vec<f64>,
     cz: Vec<f64>,
@@ -403,13 +397,7 @@ impl MixtureScorer {
                 }
             }
         }
-        Quad {
-            nodes,
-            nq,
-            qw,
-            cz,
-            cz2,
-        }
+        Quad { nq, qw, cz, cz2 }
     }
 
     /// Quadrature JS with adaptive refinement (see [`JsMethod::Quadrature`]).
@@ -425,11 +413,6 @@ impl MixtureScorer {
             }
         }
         js
-    }
-
-    /// Quadrature rules in use: nodes per dimension, coarsest first.
-    pub fn quadrature_levels(&self) -> Vec<usize> {
-        self.levels.iter().map(|q| q.nodes).collect()
     }
 
     /// Scores f (weights `wf`, means `mf`, row-major K×dy) against g.

@@ -19,8 +19,7 @@ pub struct Emd {
     queue: Vec<usize>,
     ra: Vec<f64>,
     rb: Vec<f64>,
-    /// Pivots of the last solve.
-    pub pivots: usize,
+    pivots: usize,
 }
 
 impl Emd {
@@ -131,10 +130,10 @@ impl Emd {
         }
     }
 
-    /// Brings cell (i, j) into the basis along its cycle and drops a blocking cell.
+    /// Brings cell (i, j) into the basis along its cycle and drops a blocking cell. Uses the
+    /// adjacency that [`Emd::potentials`] just built for the same basis.
     fn pivot(&mut self, i: usize, j: usize, m: usize, n: usize) {
         // Tree path from column node j to row node i.
-        self.build_adjacency(m, n);
         self.parent.clear();
         self.parent.resize(m + n, usize::MAX);
         let start = m + j;
@@ -160,8 +159,7 @@ impl Emd {
                 }
             }
         }
-        // Walk back from row i to column j; edges alternate −, +, −, ... starting at the edge
-        // that touches row i... the cell adjacent to the entering cell on the row side.
+        // Walk back from row i to column j along the tree.
         let mut path: Vec<usize> = Vec::with_capacity(m + n);
         let mut node = i;
         while node != start {
