@@ -2,19 +2,25 @@
 //!
 //! The data flow, one module per stage: [`ingest`] reads trajectory data (highD recordings,
 //! processed pair tables, frame tables), [`pairs`] holds the canonical frame table of
-//! leader/follower pairs and the extraction rules, [`output`] writes files atomically, and
-//! [`synth`] generates synthetic highD recordings with ground truth.
+//! leader/follower pairs and the extraction rules, [`features`] cuts them into windows,
+//! [`model`] fits the joint Gaussian mixture, [`intensity`] scores every frame, [`histogram`]
+//! and [`sample`] build population histograms and training subsets, [`output`] writes files
+//! atomically (Parquet, PNG, rerun recordings), [`scan`] runs the whole job, and [`synth`]
+//! generates synthetic highD recordings with ground truth.
 
 // Numeric kernels index several arrays in lockstep; index loops read better there.
 #![allow(clippy::needless_range_loop)]
 
 pub mod error;
 pub mod features;
+pub mod histogram;
 pub mod ingest;
 pub mod intensity;
 pub mod model;
 pub mod output;
 pub mod pairs;
+pub mod sample;
+pub mod scan;
 pub mod synth;
 
 pub use error::{Error, Result};

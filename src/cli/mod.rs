@@ -1,8 +1,10 @@
 //! Command-line parsing and dispatch; one file per subcommand.
 
+mod demo;
 mod fit;
 mod inspect;
 mod pairs;
+mod scan;
 mod score;
 mod synth;
 
@@ -25,6 +27,11 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The main job: pairs, model, scores, histograms, subsets, review recording, summary
+    /// (also `cf-scan <inputs...>`).
+    Scan(scan::Args),
+    /// Generate synthetic highD recordings and scan them: the first thing to run.
+    Demo(demo::Args),
     /// Generate synthetic highD recordings (with a ground-truth sidecar).
     Synth(synth::Args),
     /// Extract car-following pairs into the canonical frame table (Parquet).
@@ -52,9 +59,71 @@ pub(crate) fn progress(quiet: bool, len: u64, what: &str) -> ProgressBar {
     pb
 }
 
+/// Per-stage progress bars for the library's scan.
+pub(crate) struct Bars {
+    quiet: bool,
+    bar: std::sync::Mutex<Option<ProgressBar>>,
+}
+
+impl Bars {
+    pub(crate) fn new(quiet: bool) -> Self {
+        Bars {
+            quiet,
+            bar: std::sync::Mutex::new(None),
+        }
+    }
+}
+
+impl cf_scan::scan::Progress for Bars {
+    fn start(&self, stage: &str, len: u64) {
+        let pb = progress(self.quiet, len, stage);
+        if let Ok(mut b) = self.bar.lock()
+            && let Some(old) = b.replace(pb)
+        {
+            old.finish_and_clear();
+        }
+    }
+    fn inc(&self, n: u64) {
+        if let Ok(b) = self.bar.lock()
+            && let Some(pb) = b.as_ref()
+        {
+            pb.inc(n);
+        }
+    }
+    fn finish(&self) {
+        if let Ok(mut b) = self.bar.lock()
+            && let Some(pb) = b.take()
+        {
+            pb.finish_and_clear();
+        }
+    }
+}
+
+const SUBCOMMANDS: [&str; 8] = [
+    "scan", "demo", "synth", "pairs", "fit", "score", "inspect", "help",
+];
+
+/// `cf-scan <inputs...>` is `cf-scan scan <inputs...>`: insert `scan` when the first argument
+/// that is not an option is not a subcommand.
+fn with_default_subcommand(mut args: Vec<std::ffi::OsString>) -> Vec<std::ffi::OsString> {
+    let first = args.iter().skip(1).position(|a| {
+        let s = a.to_string_lossy();
+        !s.starts_with('-')
+    });
+    if let Some(i) = first {
+        let s = args[i + 1].to_string_lossy().to_string();
+        if !SUBCOMMANDS.contains(&s.as_str()) {
+            args.insert(1, "scan".into());
+        }
+    }
+    args
+}
+
 pub fn run() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = Cli::parse_from(with_default_subcommand(std::env::args_os().collect()));
     let result = match cli.command {
+        Command::Scan(a) => scan::run(a, cli.quiet),
+        Command::Demo(a) => demo::run(a, cli.quiet),
         Command::Synth(a) => synth::run(a, cli.quiet),
         Command::Pairs(a) => pairs::run(a, cli.quiet),
         Command::Inspect(a) => inspect::run(a),

@@ -9,7 +9,7 @@ use cf_scan::pairs::{ExtractOptions, ExtractionSummary, Rules};
 use cf_scan::{Error, Result};
 
 /// Ingest options shared by every command that reads trajectory inputs.
-#[derive(Debug, clap::Args)]
+#[derive(Debug, Clone, clap::Args)]
 pub struct IngestArgs {
     /// Pair-extraction rules for highD.
     #[arg(long, value_enum, default_value_t = RulesArg::Corrected)]

@@ -20,17 +20,9 @@ enum JsArg {
     Mc,
 }
 
-#[derive(Debug, clap::Args)]
-pub struct Args {
-    /// Inputs (anything `cf-scan pairs` reads, or frame tables).
-    #[arg(required = true)]
-    inputs: Vec<PathBuf>,
-    /// Model file written by `cf-scan fit`.
-    #[arg(long)]
-    model: PathBuf,
-    /// Output scores table (Parquet).
-    #[arg(long)]
-    out: PathBuf,
+/// Options of the Jensen–Shannon estimator, shared by `score` and `scan`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct JsArgs {
     /// JS estimator.
     #[arg(long, value_enum, default_value_t = JsArg::Quad)]
     js: JsArg,
@@ -43,6 +35,37 @@ pub struct Args {
     /// Monte Carlo draws per distribution per frame.
     #[arg(long, default_value_t = 256)]
     js_samples: usize,
+}
+
+impl JsArgs {
+    /// The estimator; `seed` seeds Monte Carlo.
+    pub fn method(&self, seed: u64) -> JsMethod {
+        match self.js {
+            JsArg::Quad => JsMethod::Quadrature {
+                nodes: self.js_nodes.max(1),
+                adaptive: !self.no_refine,
+            },
+            JsArg::Mc => JsMethod::MonteCarlo {
+                samples: self.js_samples.max(1),
+                seed,
+            },
+        }
+    }
+}
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Inputs (anything `cf-scan pairs` reads, or frame tables).
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// Model file written by `cf-scan fit`.
+    #[arg(long)]
+    model: PathBuf,
+    /// Output scores table (Parquet).
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    js: JsArgs,
     /// Seed of the Monte Carlo estimator.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -74,16 +97,7 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
     if !which.js && !which.w2 || a.scores.iter().any(|s| s != "js" && s != "w2") {
         return Err(Error::Usage("--scores takes js, w2 or js,w2".into()));
     }
-    let method = match a.js {
-        JsArg::Quad => JsMethod::Quadrature {
-            nodes: a.js_nodes,
-            adaptive: !a.no_refine,
-        },
-        JsArg::Mc => JsMethod::MonteCarlo {
-            samples: a.js_samples.max(1),
-            seed: a.seed,
-        },
-    };
+    let method = a.js.method(a.seed);
     let blocks = model.blocks;
     let scorer = Scorer::new(&g, spec.cond_dim(), blocks.s_lead, blocks.a_future, method)
         .map_err(|e| Error::input(&a.model, e))?;

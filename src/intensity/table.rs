@@ -15,6 +15,8 @@ use crate::pairs::Pair;
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PairScores {
     pub pair_id: String,
+    /// Index of each scored frame among the pair's samples (not written to the table).
+    pub sample: Vec<usize>,
     pub frame: Vec<i64>,
     pub t_s: Vec<f64>,
     pub js: Vec<f64>,
@@ -59,6 +61,7 @@ pub fn score_pair(
             key ^ (frame as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
             sc,
         );
+        out.sample.push(i);
         out.frame.push(frame);
         out.t_s.push(p.samples.t_s[i]);
         out.js.push(s.js);

@@ -2,6 +2,7 @@
 //! (`schemas/gmr-model.schema.json`).
 
 pub mod em;
+pub mod train;
 
 use std::path::Path;
 
@@ -10,6 +11,7 @@ use crate::output::AtomicFile;
 use crate::{Error, Result};
 
 pub use em::{FitOptions, FitReport, fit, mean_log_likelihood};
+pub use train::{PairReservoir, Trial, parse_components, train};
 
 /// A Gaussian mixture in physical units. Covariances are row-major D×D.
 #[derive(Debug, Clone, PartialEq)]

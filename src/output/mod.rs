@@ -2,6 +2,10 @@
 
 mod atomic;
 mod parquet_io;
+pub mod plot;
+pub mod review;
 
 pub use atomic::AtomicFile;
-pub use parquet_io::{BatchWriter, FrameWriter, read_batches, read_frames};
+pub use parquet_io::{
+    BatchWriter, FrameWriter, frame_groups, read_batches, read_frame_group, read_frames,
+};

@@ -26,12 +26,25 @@ pub struct BatchWriter {
 impl BatchWriter {
     /// Starts writing `dest` with `schema`.
     pub fn create(dest: impl AsRef<Path>, schema: SchemaRef) -> Result<Self> {
+        Self::create_with(dest, schema, false)
+    }
+
+    /// As [`BatchWriter::create`]; with `group_per_flush`, row groups have no size limit and end
+    /// only at [`BatchWriter::flush`], so a reader can take back exactly what was written
+    /// between two flushes.
+    pub fn create_with(
+        dest: impl AsRef<Path>,
+        schema: SchemaRef,
+        group_per_flush: bool,
+    ) -> Result<Self> {
         let (file, handle) = AtomicFile::create(dest)?;
-        let props = WriterProperties::builder()
-            .set_compression(Compression::ZSTD(
-                ZstdLevel::try_new(3).expect("valid level"),
-            ))
-            .build();
+        let mut props = WriterProperties::builder().set_compression(Compression::ZSTD(
+            ZstdLevel::try_new(3).expect("valid level"),
+        ));
+        if group_per_flush {
+            props = props.set_max_row_group_row_count(None);
+        }
+        let props = props.build();
         let writer = ArrowWriter::try_new(handle, schema, Some(props))
             .map_err(|e| Error::output(file.dest(), e))?;
         Ok(BatchWriter {
@@ -49,6 +62,13 @@ impl BatchWriter {
             .map_err(|e| Error::output(self.file.dest(), e))
     }
 
+    /// Ends the current row group.
+    pub fn flush(&mut self) -> Result<()> {
+        self.writer
+            .flush()
+            .map_err(|e| Error::output(self.file.dest(), e))
+    }
+
     /// Rows written so far.
     pub fn rows(&self) -> usize {
         self.rows
@@ -63,7 +83,8 @@ impl BatchWriter {
 }
 
 /// Writes the frame table (see `schemas/frames.md`) one group of pairs at a time, e.g. one
-/// recording at a time.
+/// recording at a time: each [`FrameWriter::write`] is one Parquet row group, which
+/// [`read_frame_group`] reads back.
 pub struct FrameWriter {
     inner: BatchWriter,
     pairs: usize,
@@ -73,7 +94,7 @@ impl FrameWriter {
     /// Starts writing the frame table to `dest`.
     pub fn create(dest: impl AsRef<Path>) -> Result<Self> {
         Ok(FrameWriter {
-            inner: BatchWriter::create(dest, frame_schema())?,
+            inner: BatchWriter::create_with(dest, frame_schema(), true)?,
             pairs: 0,
         })
     }
@@ -84,7 +105,8 @@ impl FrameWriter {
             return Ok(());
         }
         self.pairs += pairs.len();
-        self.inner.write(&pairs_to_batch(pairs))
+        self.inner.write(&pairs_to_batch(pairs))?;
+        self.inner.flush()
     }
 
     /// Pairs and rows written so far.
@@ -114,4 +136,28 @@ pub fn read_batches(path: impl AsRef<Path>) -> Result<Vec<RecordBatch>> {
 pub fn read_frames(path: impl AsRef<Path>) -> Result<Vec<Pair>> {
     let path = path.as_ref();
     batches_to_pairs(&read_batches(path)?, path)
+}
+
+fn open_frames(path: &Path) -> Result<ParquetRecordBatchReaderBuilder<File>> {
+    let file = File::open(path).map_err(|e| Error::io(path, e))?;
+    ParquetRecordBatchReaderBuilder::try_new(file)
+        .map_err(|e| Error::input(path, format!("not a readable Parquet file: {e}")))
+}
+
+/// Row groups of a frame table (one per [`FrameWriter::write`]).
+pub fn frame_groups(path: impl AsRef<Path>) -> Result<usize> {
+    Ok(open_frames(path.as_ref())?.metadata().num_row_groups())
+}
+
+/// The pairs of row group `i` of a frame table written by [`FrameWriter`].
+pub fn read_frame_group(path: impl AsRef<Path>, i: usize) -> Result<Vec<Pair>> {
+    let path = path.as_ref();
+    let reader = open_frames(path)?
+        .with_row_groups(vec![i])
+        .build()
+        .map_err(|e| Error::input(path, format!("not a readable Parquet file: {e}")))?;
+    let batches = reader
+        .collect::<std::result::Result<Vec<_>, _>>()
+        .map_err(|e| Error::input(path, format!("corrupt Parquet data: {e}")))?;
+    batches_to_pairs(&batches, path)
 }

@@ -1,0 +1,86 @@
+//! Summary statistics of score columns: quantiles, rank correlation, ROC AUC.
+
+/// Quantile `q` in [0, 1] of sorted values, linear interpolation between order statistics
+/// (NumPy's default, type 7). NaN for no values.
+pub fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let h = q.clamp(0.0, 1.0) * (sorted.len() - 1) as f64;
+    let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+    sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo])
+}
+
+/// Ranks 1..n with ties given their average rank.
+pub fn average_ranks(x: &[f64]) -> Vec<f64> {
+    let mut idx: Vec<usize> = (0..x.len()).collect();
+    idx.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
+    let mut r = vec![0.0; x.len()];
+    let mut i = 0;
+    while i < idx.len() {
+        let mut j = i;
+        while j + 1 < idx.len() && x[idx[j + 1]] == x[idx[i]] {
+            j += 1;
+        }
+        let avg = (i + j) as f64 / 2.0 + 1.0;
+        for &k in &idx[i..=j] {
+            r[k] = avg;
+        }
+        i = j + 1;
+    }
+    r
+}
+
+/// Spearman rank correlation (Pearson correlation of average ranks). NaN for fewer than 2
+/// values or a constant column.
+pub fn spearman(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len().min(y.len());
+    if n < 2 {
+        return f64::NAN;
+    }
+    let (rx, ry) = (average_ranks(&x[..n]), average_ranks(&y[..n]));
+    let m = (n as f64 + 1.0) / 2.0;
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for i in 0..n {
+        let (a, b) = (rx[i] - m, ry[i] - m);
+        sxy += a * b;
+        sxx += a * a;
+        syy += b * b;
+    }
+    sxy / (sxx * syy).sqrt()
+}
+
+/// ROC AUC of `score` for telling positives from negatives: the probability that a random
+/// positive scores higher than a random negative, ties counting one half (Mann–Whitney U).
+/// NaN when either class is empty.
+pub fn roc_auc(positive: &[f64], negative: &[f64]) -> f64 {
+    let (np, nn) = (positive.len(), negative.len());
+    if np == 0 || nn == 0 {
+        return f64::NAN;
+    }
+    let all: Vec<f64> = positive.iter().chain(negative).copied().collect();
+    let r = average_ranks(&all);
+    let rank_sum: f64 = r[..np].iter().sum();
+    let u = rank_sum - (np * (np + 1)) as f64 / 2.0;
+    u / (np as f64 * nn as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn known_values() {
+        let s = [1.0, 2.0, 3.0, 4.0];
+        assert_eq!(quantile_sorted(&s, 0.5), 2.5);
+        assert_eq!(quantile_sorted(&s, 1.0), 4.0);
+        assert!((quantile_sorted(&s, 0.1) - 1.3).abs() < 1e-12);
+        assert_eq!(average_ranks(&[3.0, 1.0, 3.0]), vec![2.5, 1.0, 2.5]);
+        assert!((spearman(&[1.0, 2.0, 3.0], &[10.0, 20.0, 30.0]) - 1.0).abs() < 1e-12);
+        assert!((spearman(&[1.0, 2.0, 3.0], &[3.0, 2.0, 1.0]) + 1.0).abs() < 1e-12);
+        assert_eq!(roc_auc(&[3.0, 4.0], &[1.0, 2.0]), 1.0);
+        assert_eq!(roc_auc(&[1.0], &[1.0]), 0.5);
+        // scikit-learn: roc_auc_score([1,1,0,0,1], [0.9,0.4,0.35,0.8,0.1]) = 0.5
+        assert!((roc_auc(&[0.9, 0.4, 0.1], &[0.35, 0.8]) - 0.5).abs() < 1e-12);
+    }
+}
