@@ -98,7 +98,7 @@ fn bad_highd_inputs() {
     fails(
         &[&empty],
         "empty",
-        "no highD recordings, pair tables or frame tables",
+        "no highD recordings, pair tables, frame tables or MCAP logs",
     );
 
     // A meta file given instead of a tracks file.

@@ -8,9 +8,88 @@ use cf_scan::{Error, Result};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// highD data/ directories or meta/tracks files, pair tables, frame tables.
+    /// highD data/ directories or meta/tracks files, pair tables, frame tables, MCAP logs.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
+    /// MCAP logs: one JSON object per file (one per line) instead of text.
+    #[arg(long)]
+    json: bool,
+    /// Fleet-log topics that make a file a car-following log.
+    #[arg(long, default_value = "/ego/state")]
+    ego_topic: String,
+    #[arg(long, default_value = "/perception/objects")]
+    objects_topic: String,
+}
+
+/// Describes an MCAP log, as text or as one line of JSON; Err when it could not be read.
+fn mcap_one(p: &Path, a: &Args) -> Result<()> {
+    let opts = cf_scan::ingest::fleet::FleetOptions {
+        ego_topic: a.ego_topic.clone(),
+        objects_topic: a.objects_topic.clone(),
+        ..Default::default()
+    };
+    let j = cf_scan::ingest::fleet::inspect_mcap(p, &opts);
+    if a.json {
+        println!("{}", serde_json::to_string(&j).unwrap_or_default());
+    } else if j["error"].is_null() {
+        let secs = match (j["start_time_ns"].as_u64(), j["end_time_ns"].as_u64()) {
+            (Some(s), Some(e)) => format!("{:.3} s", (e - s) as f64 * 1e-9),
+            _ => "no messages".into(),
+        };
+        println!(
+            "MCAP {}: {} messages over {secs}, {} chunks {:?}, summary {}, attachments {}, metadata {}{}",
+            p.display(),
+            j["message_count"],
+            j["chunks"],
+            j["compressions"]
+                .as_array()
+                .map(|a| a
+                    .iter()
+                    .filter_map(|c| c.as_str())
+                    .map(|c| if c.is_empty() { "none" } else { c })
+                    .collect::<Vec<_>>())
+                .unwrap_or_default(),
+            if j["has_summary"].as_bool() == Some(true) {
+                "yes"
+            } else {
+                "no"
+            },
+            j["attachments"].as_array().map_or(0, |a| a.len()),
+            j["metadata"].as_array().map_or(0, |a| a.len()),
+            if j["truncated"].as_bool() == Some(true) {
+                ", TRUNCATED"
+            } else {
+                ""
+            },
+        );
+        for c in j["channels"].as_array().into_iter().flatten() {
+            println!(
+                "  {:<24} {:>8} messages  {} / schema {} ({})",
+                c["topic"].as_str().unwrap_or(""),
+                c["message_count"],
+                c["message_encoding"].as_str().unwrap_or(""),
+                c["schema_name"].as_str().unwrap_or(""),
+                c["schema_encoding"].as_str().unwrap_or("")
+            );
+        }
+        for w in j["warnings"].as_array().into_iter().flatten() {
+            println!("  warning: {}", w.as_str().unwrap_or(""));
+        }
+        println!(
+            "  car-following topics ({} and {}): {}",
+            a.ego_topic,
+            a.objects_topic,
+            if j["car_following"].as_bool() == Some(true) {
+                "found"
+            } else {
+                "not found"
+            }
+        );
+    }
+    match j["error"].as_str() {
+        Some(e) => Err(Error::Usage(e.to_string())),
+        None => Ok(()),
+    }
 }
 
 /// Describes a highD recording from its meta files and checks them against each other.
@@ -72,8 +151,11 @@ fn highd_meta(dir: &Path, number: &str) -> Result<()> {
     }
 }
 
-fn inspect_one(p: &Path) -> Result<()> {
+fn inspect_one(p: &Path, a: &Args) -> Result<()> {
     let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    if p.is_file() && name.to_ascii_lowercase().ends_with(".mcap") {
+        return mcap_one(p, a);
+    }
     if p.is_dir() {
         let (recs, meta_only) = cf_scan::ingest::highd::scan_dir(p)?;
         let mut numbers: Vec<String> = recs.iter().map(|r| r.number.clone()).collect();
@@ -82,7 +164,7 @@ fn inspect_one(p: &Path) -> Result<()> {
         if numbers.is_empty() {
             let resolved = cf_scan::ingest::resolve(&[p.to_path_buf()])?;
             for i in resolved.inputs {
-                inspect_one(i.path())?;
+                inspect_one(i.path(), a)?;
             }
             return Ok(());
         }
@@ -133,8 +215,10 @@ fn inspect_one(p: &Path) -> Result<()> {
 pub fn run(a: Args) -> Result<()> {
     let mut failed = 0;
     for p in &a.inputs {
-        if let Err(e) = inspect_one(p) {
-            eprintln!("cf-scan: error: {e}");
+        if let Err(e) = inspect_one(p, &a) {
+            if !a.json {
+                eprintln!("cf-scan: error: {e}");
+            }
             failed += 1;
         }
     }

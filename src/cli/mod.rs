@@ -1,5 +1,6 @@
 //! Command-line parsing and dispatch; one file per subcommand.
 
+mod convert;
 mod demo;
 mod fit;
 mod inspect;
@@ -40,8 +41,10 @@ enum Command {
     Fit(fit::Args),
     /// Score every frame: Jensen-Shannon and mixture-Wasserstein interaction intensity.
     Score(score::Args),
-    /// Describe inputs: highD recordings and meta files, pair tables, frame tables.
+    /// Describe inputs: highD recordings and meta files, pair tables, frame tables, MCAP logs.
     Inspect(inspect::Args),
+    /// Convert highD recordings into fleet logs (MCAP, one per vehicle).
+    Convert(convert::Args),
 }
 
 /// A progress bar over `len` items, hidden with `--quiet` or when stderr is not a terminal.
@@ -99,8 +102,8 @@ impl cf_scan::scan::Progress for Bars {
     }
 }
 
-const SUBCOMMANDS: [&str; 8] = [
-    "scan", "demo", "synth", "pairs", "fit", "score", "inspect", "help",
+const SUBCOMMANDS: [&str; 9] = [
+    "scan", "demo", "synth", "pairs", "fit", "score", "inspect", "convert", "help",
 ];
 
 /// `cf-scan <inputs...>` is `cf-scan scan <inputs...>`: insert `scan` when the first argument
@@ -127,6 +130,7 @@ pub fn run() -> ExitCode {
         Command::Synth(a) => synth::run(a, cli.quiet),
         Command::Pairs(a) => pairs::run(a, cli.quiet),
         Command::Inspect(a) => inspect::run(a),
+        Command::Convert(a) => convert::run(a, cli.quiet),
         Command::Fit(a) => fit::run(a, cli.quiet),
         Command::Score(a) => score::run(a, cli.quiet),
     };

@@ -39,6 +39,18 @@ pub struct IngestArgs {
     /// Where mapped positions sit on the vehicles.
     #[arg(long, value_enum)]
     position_ref: Option<PosArg>,
+    /// Fleet logs (MCAP): topic of the ego state.
+    #[arg(long, default_value = "/ego/state")]
+    ego_topic: String,
+    /// Fleet logs (MCAP): topic of the tracked objects.
+    #[arg(long, default_value = "/perception/objects")]
+    objects_topic: String,
+    /// Fleet logs (MCAP): a chunk with a bad CRC is an error instead of skipped with a warning.
+    #[arg(long)]
+    strict: bool,
+    /// Fleet logs (MCAP): longest hole in time inside a pair, s.
+    #[arg(long, default_value_t = 0.5)]
+    max_hole: f64,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -104,7 +116,16 @@ impl IngestArgs {
             }
             m.validate().map_err(Error::Usage)?;
         }
+        if !(self.max_hole.is_finite() && self.max_hole > 0.0) {
+            return Err(Error::Usage("--max-hole must be positive".into()));
+        }
         Ok(IngestOptions {
+            fleet: cf_scan::ingest::fleet::FleetOptions {
+                ego_topic: self.ego_topic.clone(),
+                objects_topic: self.objects_topic.clone(),
+                strict: self.strict,
+                max_hole_s: self.max_hole,
+            },
             extract,
             map,
             length_unit: self.length_unit.map(|u| match u {

@@ -157,6 +157,12 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         "open the review recording with the rerun viewer 0.36: rerun {}",
         a.out.join("review.rrd").display()
     );
+    if report.failed > 0 {
+        return Err(cf_scan::Error::Usage(format!(
+            "{} input(s) could not be read (listed above and in summary.json); the scan used the others",
+            report.failed
+        )));
+    }
     Ok(())
 }
 

@@ -2,7 +2,9 @@
 //! at a time so that memory holds one recording, not a dataset.
 
 pub(crate) mod csv;
+pub mod fleet;
 pub mod highd;
+pub mod mcap_file;
 pub mod pair_table;
 
 use std::path::{Path, PathBuf};
@@ -21,6 +23,8 @@ pub enum Input {
     PairTable(PathBuf),
     /// A frame table written by `cf-scan pairs` (Parquet).
     FrameTable(PathBuf),
+    /// A fleet log (MCAP) of one vehicle's drive.
+    Mcap(PathBuf),
 }
 
 impl Input {
@@ -28,7 +32,7 @@ impl Input {
     pub fn path(&self) -> &Path {
         match self {
             Input::Highd(r) => &r.tracks,
-            Input::PairTable(p) | Input::FrameTable(p) => p,
+            Input::PairTable(p) | Input::FrameTable(p) | Input::Mcap(p) => p,
         }
     }
 }
@@ -85,13 +89,16 @@ fn resolve_file(p: &Path) -> Result<Input> {
     if name.ends_with(".parquet") {
         return Ok(Input::FrameTable(p.to_path_buf()));
     }
+    if name.to_ascii_lowercase().ends_with(".mcap") {
+        return Ok(Input::Mcap(p.to_path_buf()));
+    }
     if name.to_ascii_lowercase().ends_with(".csv") {
         return Ok(Input::PairTable(p.to_path_buf()));
     }
     Err(Error::input(
         p,
         "unknown input format (expected a highD directory or NN_tracks.csv, a pair table .csv, \
-         or a frame table .parquet)",
+         a frame table .parquet, or a fleet log .mcap)",
     ))
 }
 
@@ -122,6 +129,8 @@ fn resolve_dir(dir: &Path, out: &mut Resolved) -> Result<()> {
             .to_string();
         if name.ends_with(".parquet") {
             out.inputs.push(Input::FrameTable(f));
+        } else if name.to_ascii_lowercase().ends_with(".mcap") {
+            out.inputs.push(Input::Mcap(f));
         } else if name.to_ascii_lowercase().ends_with(".csv") && !is_meta_file(&name) {
             match csv::read_header(&f) {
                 Ok(h) if pair_table::is_known_layout(&h) => out.inputs.push(Input::PairTable(f)),
@@ -135,7 +144,8 @@ fn resolve_dir(dir: &Path, out: &mut Resolved) -> Result<()> {
     }
     if out.inputs.len() == before {
         let why = if meta_only.is_empty() {
-            "no highD recordings, pair tables or frame tables in this directory".to_string()
+            "no highD recordings, pair tables, frame tables or MCAP logs in this directory"
+                .to_string()
         } else {
             format!(
                 "highD meta files for recording(s) {} but no NN_tracks.csv (nothing to extract; \
@@ -156,6 +166,8 @@ pub struct IngestOptions {
     pub map: Option<ColumnMap>,
     /// Length unit of pair tables (overrides the mapping's or the layout's).
     pub length_unit: Option<LengthUnit>,
+    /// Topics and strictness for fleet logs (MCAP).
+    pub fleet: fleet::FleetOptions,
 }
 
 /// What one input produced.
@@ -185,6 +197,14 @@ pub fn read_input(input: &Input, opts: &IngestOptions) -> Result<InputResult> {
                 pairs: r.pairs,
                 summary: r.summary,
                 checks: r.checks,
+            })
+        }
+        Input::Mcap(p) => {
+            let r = fleet::read_fleet(p, &opts.fleet, &opts.extract)?;
+            Ok(InputResult {
+                pairs: r.pairs,
+                summary: r.summary,
+                checks: Vec::new(),
             })
         }
         Input::FrameTable(p) => {

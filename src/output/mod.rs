@@ -1,6 +1,7 @@
 //! Writing outputs: every file appears complete or not at all.
 
 mod atomic;
+pub mod fleet_mcap;
 mod parquet_io;
 pub mod plot;
 pub mod review;

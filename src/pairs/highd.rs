@@ -146,7 +146,7 @@ impl DhwCheck {
 }
 
 /// A vehicle's sign convention: +1 drives towards +x, −1 towards −x, 0 undefined.
-fn direction_median(t: &Tracks, rows: std::ops::Range<usize>) -> i32 {
+pub(crate) fn direction_median(t: &Tracks, rows: std::ops::Range<usize>) -> i32 {
     let mut v: Vec<f64> = t.x_velocity[rows]
         .iter()
         .copied()
@@ -160,7 +160,7 @@ fn direction_median(t: &Tracks, rows: std::ops::Range<usize>) -> i32 {
 }
 
 /// Flipped (x_rear, v, a) of row `i` for a vehicle of direction `sign`.
-fn flipped(t: &Tracks, i: usize, sign: i32) -> (f64, f64, f64) {
+pub(crate) fn flipped(t: &Tracks, i: usize, sign: i32) -> (f64, f64, f64) {
     if sign < 0 {
         // `+ 0.0` turns −0.0 into 0.0.
         (

@@ -136,6 +136,8 @@ pub struct ScanReport {
     pub summary: Value,
     /// A short human-readable summary.
     pub text: String,
+    /// Inputs that could not be read (fleet logs only; the scan went on without them).
+    pub failed: usize,
 }
 
 /// Per-pair scoring results kept between stages.
@@ -204,8 +206,18 @@ pub fn scan(
     let fitting = matches!(opts.model, ModelSource::Fit { .. });
     let mut reservoir = PairReservoir::new(train_n, fit_spec, dt, fit_seed);
     progress.start("pairs", resolved.inputs.len() as u64);
+    let mut failed: Vec<(String, String)> = Vec::new();
     for input in &resolved.inputs {
-        let r = read_input(input, &opts.ingest)?;
+        let r = match read_input(input, &opts.ingest) {
+            Ok(r) => r,
+            // A fleet of logs holds the odd broken or unrelated file: say which and go on.
+            Err(e) if matches!(input, crate::ingest::Input::Mcap(_)) => {
+                failed.push((input.path().display().to_string(), e.to_string()));
+                progress.inc(1);
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
         if fitting {
             r.pairs.iter().for_each(|p| reservoir.offer(p));
         }
@@ -218,10 +230,22 @@ pub fn scan(
     let (n_pairs, n_frames) = fw.counts();
     fw.finish()?;
     if n_pairs == 0 {
-        return Err(Error::Usage(format!(
-            "no car-following pair in the inputs passed the rules ({} inputs; try a shorter --min-duration)",
+        let mut msg = format!(
+            "no car-following pair in the inputs passed the rules ({} inputs",
             resolved.inputs.len()
-        )));
+        );
+        if failed.is_empty() {
+            msg.push_str("; try a shorter --min-duration)");
+        } else {
+            msg.push_str(&format!(", {} could not be read)", failed.len()));
+            for (p, e) in failed.iter().take(20) {
+                msg.push_str(&format!("\n  {p}: {e}"));
+            }
+            if failed.len() > 20 {
+                msg.push_str(&format!("\n  ... and {} more", failed.len() - 20));
+            }
+        }
+        return Err(Error::Usage(msg));
     }
     stages.push(("pairs".into(), t.elapsed().as_secs_f64()));
 
@@ -643,6 +667,7 @@ pub fn scan(
         "inputs": inputs,
         "resolved_inputs": resolved.inputs.iter().map(|i| i.path().display().to_string()).collect::<Vec<_>>(),
         "skipped": resolved.skipped.iter().map(|(p, w)| json!({"path": p, "reason": w})).collect::<Vec<_>>(),
+        "failed_inputs": failed.iter().map(|(p, e)| json!({"path": p, "error": e})).collect::<Vec<_>>(),
         "extraction": extraction,
         "column_checks": checks,
         "pairs": n_pairs,
@@ -743,7 +768,11 @@ pub fn scan(
     f.commit()?;
     staging.commit()?;
     let text = summary_text(&summary);
-    Ok(ScanReport { summary, text })
+    Ok(ScanReport {
+        summary,
+        text,
+        failed: failed.len(),
+    })
 }
 
 /// js bins over [0, ln 2] (its whole range); w2 bins up to a round number above the model's
@@ -840,10 +869,17 @@ pub fn summary_text(s: &Value) -> String {
     let mut t = String::new();
     let f = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
     t.push_str(&format!(
-        "inputs: {} ({} skipped)\n",
+        "inputs: {} ({} skipped, {} failed)\n",
         s["resolved_inputs"].as_array().map_or(0, |a| a.len()),
-        s["skipped"].as_array().map_or(0, |a| a.len())
+        s["skipped"].as_array().map_or(0, |a| a.len()),
+        s["failed_inputs"].as_array().map_or(0, |a| a.len())
     ));
+    for f in s["failed_inputs"].as_array().into_iter().flatten().take(10) {
+        t.push_str(&format!(
+            "  failed: {}\n",
+            f["error"].as_str().unwrap_or("")
+        ));
+    }
     if let Some(srcs) = s["extraction"]["sources"].as_array() {
         let mut rules: BTreeMap<String, u64> = BTreeMap::new();
         for src in srcs {

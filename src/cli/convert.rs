@@ -1,0 +1,89 @@
+//! `cf-scan convert`: highD recordings to fleet logs (MCAP), one per vehicle.
+
+use std::path::PathBuf;
+
+use cf_scan::ingest::highd::Recording;
+use cf_scan::ingest::{Input, resolve};
+use cf_scan::output::fleet_mcap::{Encoding, LogLayout, convert_recording};
+use cf_scan::{Error, Result};
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum To {
+    Mcap,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum EncArg {
+    Protobuf,
+    Json,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum CompArg {
+    Zstd,
+    Lz4,
+    None,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// highD data/ directories or NN_tracks.csv files.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = To::Mcap)]
+    to: To,
+    /// Output directory: one `highd-<recording>-<vehicle>.mcap` per vehicle.
+    #[arg(long)]
+    out: PathBuf,
+    /// Message encoding.
+    #[arg(long, value_enum, default_value_t = EncArg::Protobuf)]
+    encoding: EncArg,
+    /// Chunk compression.
+    #[arg(long, value_enum, default_value_t = CompArg::Zstd)]
+    compression: CompArg,
+    /// Write records straight into the data section, without chunks.
+    #[arg(long)]
+    unchunked: bool,
+    /// Uncompressed chunk size, KiB.
+    #[arg(long, default_value_t = 256)]
+    chunk_kib: u64,
+}
+
+pub fn run(a: Args, quiet: bool) -> Result<()> {
+    let To::Mcap = a.to;
+    let layout = LogLayout {
+        encoding: match a.encoding {
+            EncArg::Protobuf => Encoding::Protobuf,
+            EncArg::Json => Encoding::Json,
+        },
+        compression: match a.compression {
+            CompArg::Zstd => Some(mcap::Compression::Zstd),
+            CompArg::Lz4 => Some(mcap::Compression::Lz4),
+            CompArg::None => None,
+        },
+        chunked: !a.unchunked,
+        chunk_size: a.chunk_kib.max(1) * 1024,
+    };
+    let resolved = resolve(&a.inputs)?;
+    let pb = super::progress(quiet, resolved.inputs.len() as u64, "recordings");
+    let mut files = 0usize;
+    for input in &resolved.inputs {
+        let Input::Highd(rf) = input else {
+            return Err(Error::input(
+                input.path(),
+                "convert reads highD recordings only",
+            ));
+        };
+        let rec = Recording::read(rf)?;
+        files += convert_recording(&rec, &a.out, layout)?.len();
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    println!(
+        "wrote {files} fleet logs (one per vehicle) to {}; scan them with: cf-scan {}/*.mcap",
+        a.out.display(),
+        a.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,419 @@
+//! Fleet logs (MCAP): highD → MCAP → pairs round trip, and logs as they come from the field
+//! (truncated at every record boundary and at random offsets, flipped bytes, wrong magic, empty
+//! files, schemas that do not decode, missing fields).
+
+mod common;
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use cf_scan::ingest::fleet::{FleetOptions, read_fleet};
+use cf_scan::ingest::highd::{Recording, RecordingFiles};
+use cf_scan::ingest::mcap_file::read_mcap;
+use cf_scan::output::fleet_mcap::{Encoding, LogLayout, convert_recording};
+use cf_scan::pairs::{ExtractOptions, Pair};
+use common::{cf_scan, synth_dir};
+
+fn recording(data: &Path) -> Recording {
+    let tracks = std::fs::read_dir(data)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.to_string_lossy().ends_with("_tracks.csv"))
+        .unwrap();
+    Recording::read(&RecordingFiles::from_tracks(&tracks).unwrap()).unwrap()
+}
+
+/// (follower, leader, first frame in ms) -> pair
+fn by_key(pairs: Vec<Pair>, ms_per_frame: i64) -> HashMap<(i64, i64, i64), Pair> {
+    pairs
+        .into_iter()
+        .map(|p| {
+            (
+                (
+                    p.follower_id.unwrap(),
+                    p.leader_id.unwrap(),
+                    p.samples.frame[0] * ms_per_frame,
+                ),
+                p,
+            )
+        })
+        .collect()
+}
+
+fn fleet_pairs(dir: &Path) -> Vec<Pair> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    files
+        .iter()
+        .flat_map(|f| {
+            read_fleet(f, &FleetOptions::default(), &ExtractOptions::default())
+                .unwrap()
+                .pairs
+        })
+        .collect()
+}
+
+#[test]
+fn highd_round_trip_through_mcap_gives_the_same_pairs_and_scores() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = synth_dir(tmp.path(), 1.5, 11);
+    let rec = recording(&data);
+    let (highd, _) = cf_scan::pairs::highd::extract(&rec, &ExtractOptions::default()).unwrap();
+    assert!(highd.len() > 10);
+    let layouts = [
+        LogLayout::default(),
+        LogLayout {
+            encoding: Encoding::Json,
+            compression: Some(mcap::Compression::Lz4),
+            chunked: true,
+            chunk_size: 4096,
+        },
+        LogLayout {
+            encoding: Encoding::Protobuf,
+            compression: None,
+            chunked: false,
+            chunk_size: 0,
+        },
+    ];
+    for (li, layout) in layouts.iter().enumerate() {
+        let dir = tmp.path().join(format!("logs{li}"));
+        let files = convert_recording(&rec, &dir, *layout).unwrap();
+        assert_eq!(files.len(), rec.tracks_meta.len(), "one log per vehicle");
+        let fleet = by_key(fleet_pairs(&dir), 1);
+        let mut matched = 0;
+        for p in &highd {
+            // highD frames are 25 Hz (40 ms); fleet frames are ms on the log clock.
+            let key = (
+                p.follower_id.unwrap(),
+                p.leader_id.unwrap(),
+                p.samples.frame[0] * 40,
+            );
+            let q = fleet
+                .get(&key)
+                .unwrap_or_else(|| panic!("layout {li}: {} has no fleet pair", p.pair_id));
+            let (a, b) = (&p.samples, &q.samples);
+            assert_eq!(a.len(), b.len(), "{}", p.pair_id);
+            for i in 0..a.len() {
+                assert_eq!(a.frame[i] * 40, b.frame[i]);
+                assert!((a.t_s[i] - b.t_s[i]).abs() < 1e-9);
+                for (x, y) in [
+                    (a.v_foll[i], b.v_foll[i]),
+                    (a.a_foll[i], b.a_foll[i]),
+                    (a.v_lead[i], b.v_lead[i]),
+                    (a.dv[i], b.dv[i]),
+                    (a.gap[i], b.gap[i]),
+                ] {
+                    assert!((x - y).abs() <= 1e-9 * x.abs().max(1.0), "{x} vs {y}");
+                }
+            }
+            assert_eq!(p.len_lead, q.len_lead);
+            matched += 1;
+        }
+        assert_eq!(matched, highd.len());
+    }
+
+    // The same model scores both inputs identically: scan the CSVs and the logs.
+    let model = tmp.path().join("model.json");
+    let o = cf_scan(&[
+        "fit",
+        data.to_str().unwrap(),
+        "--out",
+        model.to_str().unwrap(),
+        "--components",
+        "2",
+        "--n-init",
+        "1",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut scores: Vec<HashMap<(String, i64), (f64, f64)>> = Vec::new();
+    for (name, input) in [("a", data.clone()), ("b", tmp.path().join("logs0"))] {
+        let out = tmp.path().join(format!("scores-{name}.parquet"));
+        let o = cf_scan(&[
+            "score",
+            input.to_str().unwrap(),
+            "--model",
+            model.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let mut m = HashMap::new();
+        for b in cf_scan::output::read_batches(&out).unwrap() {
+            use arrow::array::{Array, Float64Array, Int64Array, StringArray};
+            let id = b.column_by_name("pair_id").unwrap();
+            let id = id.as_any().downcast_ref::<StringArray>().unwrap();
+            let fr = b.column_by_name("frame").unwrap();
+            let fr = fr.as_any().downcast_ref::<Int64Array>().unwrap();
+            let js = b.column_by_name("js").unwrap();
+            let js = js.as_any().downcast_ref::<Float64Array>().unwrap();
+            let w2 = b.column_by_name("w2").unwrap();
+            let w2 = w2.as_any().downcast_ref::<Float64Array>().unwrap();
+            for i in 0..b.num_rows() {
+                m.insert(
+                    (id.value(i).to_string(), fr.value(i)),
+                    (js.value(i), w2.value(i)),
+                );
+            }
+        }
+        scores.push(m);
+    }
+    // Map highD pair ids to fleet pair ids through the pairs themselves.
+    let fleet = by_key(fleet_pairs(&tmp.path().join("logs0")), 1);
+    let mut compared = 0;
+    for p in &highd {
+        let q = &fleet[&(
+            p.follower_id.unwrap(),
+            p.leader_id.unwrap(),
+            p.samples.frame[0] * 40,
+        )];
+        for &f in &p.samples.frame {
+            if let Some(a) = scores[0].get(&(p.pair_id.clone(), f)) {
+                let b = scores[1][&(q.pair_id.clone(), f * 40)];
+                assert!((a.0 - b.0).abs() < 1e-9 && (a.1 - b.1).abs() < 1e-9);
+                compared += 1;
+            }
+        }
+    }
+    assert_eq!(compared, scores[0].len());
+}
+
+/// Byte offsets where records start (after the magic), from the outer framing.
+fn record_starts(bytes: &[u8]) -> Vec<usize> {
+    let mut v = Vec::new();
+    let mut o = 8;
+    while o + 9 <= bytes.len() {
+        v.push(o);
+        let len = u64::from_le_bytes(bytes[o + 1..o + 9].try_into().unwrap()) as usize;
+        o += 9 + len;
+    }
+    v.push(o);
+    v
+}
+
+#[test]
+fn truncated_logs_yield_every_message_before_the_cut() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = synth_dir(tmp.path(), 0.5, 3);
+    let rec = recording(&data);
+    let dir = tmp.path().join("logs");
+    let layout = LogLayout {
+        encoding: Encoding::Protobuf,
+        compression: None,
+        chunked: false,
+        chunk_size: 0,
+    };
+    let files = convert_recording(&rec, &dir, layout).unwrap();
+    // The longest log, unchunked: every message is its own record.
+    let file = files
+        .iter()
+        .max_by_key(|f| std::fs::metadata(f).unwrap().len())
+        .unwrap();
+    let bytes = std::fs::read(file).unwrap();
+    let full = read_mcap(file, false, &mut |_| Ok(())).unwrap();
+    assert!(!full.truncated && full.warnings.is_empty());
+    let starts = record_starts(&bytes);
+    // Message records (opcode 0x05) before each boundary.
+    let mut msgs_before = vec![0u64];
+    for w in starts.windows(2) {
+        let m = msgs_before.last().unwrap() + u64::from(bytes[w[0]] == 0x05);
+        msgs_before.push(m);
+    }
+    let cut = tmp.path().join("cut.mcap");
+    let check = |n: usize, expect: Option<u64>| {
+        std::fs::write(&cut, &bytes[..n]).unwrap();
+        match read_mcap(&cut, false, &mut |_| Ok(())) {
+            Ok(info) => {
+                if let Some(e) = expect {
+                    assert_eq!(info.message_count, e, "cut at {n}");
+                }
+                assert!(info.message_count <= full.message_count);
+                if n < bytes.len() {
+                    assert!(info.truncated, "cut at {n} not reported");
+                    assert!(info.warnings.iter().any(|w| w.contains("truncated")));
+                }
+            }
+            Err(e) => {
+                // Only a cut inside the magic is not an MCAP file at all.
+                assert!(n < 8, "cut at {n}: {e}");
+                assert!(e.to_string().contains("cut.mcap"));
+            }
+        }
+    };
+    for (k, &s) in starts.iter().enumerate() {
+        check(s, Some(msgs_before[k]));
+    }
+    let mut x = 12345u64;
+    for _ in 0..300 {
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        check((x >> 33) as usize % bytes.len(), None);
+    }
+    for n in 0..8 {
+        check(n, None);
+    }
+    // The pairs of a cut log are a prefix-consistent subset: reading never fails.
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let r = read_fleet(&cut, &FleetOptions::default(), &ExtractOptions::default()).unwrap();
+    assert!(r.summary.notes.iter().any(|n| n.contains("truncated")));
+}
+
+#[test]
+fn bad_chunks_and_bad_files_get_clear_messages() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = synth_dir(tmp.path(), 0.5, 4);
+    let rec = recording(&data);
+    let dir = tmp.path().join("logs");
+    let layout = LogLayout {
+        encoding: Encoding::Protobuf,
+        compression: None,
+        chunked: true,
+        chunk_size: 2048,
+    };
+    let files = convert_recording(&rec, &dir, layout).unwrap();
+    let file = files
+        .iter()
+        .max_by_key(|f| std::fs::metadata(f).unwrap().len())
+        .unwrap();
+    let full = read_mcap(file, false, &mut |_| Ok(())).unwrap();
+    assert!(full.chunks >= 3, "{} chunks", full.chunks);
+    // Flip a byte inside the second chunk's records (uncompressed: the CRC catches it).
+    let mut bytes = std::fs::read(file).unwrap();
+    let chunks: Vec<usize> = record_starts(&bytes)
+        .into_iter()
+        .filter(|&o| o < bytes.len() && bytes[o] == 0x06)
+        .collect();
+    let at = chunks[1] + 9 + 60;
+    bytes[at] ^= 0x5A;
+    let bad = tmp.path().join("flipped.mcap");
+    std::fs::write(&bad, &bytes).unwrap();
+    let info = read_mcap(&bad, false, &mut |_| Ok(())).unwrap();
+    assert!(info.message_count < full.message_count && info.message_count > 0);
+    assert!(
+        info.warnings
+            .iter()
+            .any(|w| w.contains(&format!("chunk at byte {}", chunks[1])) && w.contains("skipped")),
+        "{:?}",
+        info.warnings
+    );
+    let strict = read_mcap(&bad, true, &mut |_| Ok(()))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        strict.contains("flipped.mcap") && strict.contains("chunk at byte"),
+        "{strict}"
+    );
+
+    // Not MCAP, empty, wrong magic.
+    let cases: [(&str, &[u8], &str); 3] = [
+        ("empty.mcap", b"", "empty file"),
+        ("text.mcap", b"this is not a log at all", "not an MCAP file"),
+        (
+            "magic.mcap",
+            b"\x89MCAP1\r\n\x01\x00\x00",
+            "not an MCAP file",
+        ),
+    ];
+    for (name, content, want) in cases {
+        let p = tmp.path().join(name);
+        std::fs::write(&p, content).unwrap();
+        let e = read_mcap(&p, false, &mut |_| Ok(()))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(name) && e.contains(want), "{e}");
+    }
+
+    // A protobuf schema that does not decode, and JSON messages without required fields.
+    let write = |name: &str, schema: (&str, &[u8]), enc: &str, ego: &[u8]| -> PathBuf {
+        let p = tmp.path().join(name);
+        let f = std::io::BufWriter::new(std::fs::File::create(&p).unwrap());
+        let mut w = mcap::Writer::new(f).unwrap();
+        let s = w
+            .add_schema("cf_scan.fleet.EgoState", schema.0, schema.1)
+            .unwrap();
+        let c1 = w
+            .add_channel(s, "/ego/state", enc, &BTreeMap::new())
+            .unwrap();
+        let c2 = w
+            .add_channel(0, "/perception/objects", "json", &BTreeMap::new())
+            .unwrap();
+        for k in 0..10u64 {
+            let h = |ch| mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: k as u32,
+                log_time: k * 100_000_000,
+                publish_time: k * 100_000_000,
+            };
+            w.write_to_known_channel(&h(c1), ego).unwrap();
+            w.write_to_known_channel(&h(c2), br#"{"objects": []}"#)
+                .unwrap();
+        }
+        w.finish().unwrap();
+        p
+    };
+    let p = write(
+        "garbage-schema.mcap",
+        ("protobuf", b"\xff\xff\xff garbage"),
+        "protobuf",
+        b"\x19\x00\x00\x00\x00\x00\x00\x24\x40",
+    );
+    let e = read_fleet(&p, &FleetOptions::default(), &ExtractOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("garbage-schema.mcap") && e.contains("FileDescriptorSet"),
+        "{e}"
+    );
+    let p = write(
+        "missing-fields.mcap",
+        ("jsonschema", b"{}"),
+        "json",
+        br#"{"stamp_ns": 5, "lane_id": 2}"#,
+    );
+    let e = read_fleet(&p, &FleetOptions::default(), &ExtractOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("missing-fields.mcap") && e.contains("`speed`"),
+        "{e}"
+    );
+
+    // A scan over good and bad logs goes on with the good ones and says which failed.
+    let mut args: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
+    args.push(tmp.path().join("text.mcap").display().to_string());
+    let out = tmp.path().join("scan");
+    args.extend(
+        [
+            "--out",
+            out.to_str().unwrap(),
+            "--components",
+            "2",
+            "--n-init",
+            "1",
+            "--min-duration",
+            "5",
+            "--review",
+            "1",
+            "--quiet",
+        ]
+        .map(String::from),
+    );
+    let refs: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+    let o = cf_scan(&refs);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success(),
+        "a failed input must show in the exit status"
+    );
+    assert!(err.contains("1 input(s) could not be read"), "{err}");
+    assert!(String::from_utf8_lossy(&o.stdout).contains("text.mcap: not an MCAP file"));
+    assert!(
+        out.join("summary.json").is_file(),
+        "the scan of the good logs completes"
+    );
+}
