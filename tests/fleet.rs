@@ -417,3 +417,151 @@ fn bad_chunks_and_bad_files_get_clear_messages() {
         "the scan of the good logs completes"
     );
 }
+
+#[test]
+fn logs_with_other_field_names_read_through_a_mapping() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = tmp.path().join("other.mcap");
+    {
+        let f = std::io::BufWriter::new(std::fs::File::create(&p).unwrap());
+        let mut w = mcap::Writer::new(f).unwrap();
+        let c1 = w
+            .add_channel(0, "/car/state", "json", &BTreeMap::new())
+            .unwrap();
+        let c2 = w
+            .add_channel(0, "/car/tracks", "json", &BTreeMap::new())
+            .unwrap();
+        // 20 Hz with jitter, 30 s behind one leader closing in from 40 m.
+        for k in 0..600u64 {
+            let t = k as f64 * 0.05 + if k % 3 == 1 { 0.004 } else { 0.0 };
+            let ns = (t * 1e9).round() as u64;
+            let v = 20.0 + 0.1 * t;
+            let ego = format!(
+                r#"{{"header": {{"stamp": {ns}}}, "name": "car-7", "v_mps": {v}, "ax": 0.1, "lane": 2}}"#
+            );
+            let gap = 40.0 - 0.5 * t;
+            let tracks = format!(
+                r#"{{"header": {{"stamp": {ns}}}, "tracks": [{{"id": 5, "dx": {gap}, "vel": {}, "acc": 0.0, "lane": 2}}, {{"id": 6, "dx": 10.0, "vel": 30.0, "lane": 3}}]}}"#,
+                v - 0.5
+            );
+            for (ch, d) in [(c1, ego), (c2, tracks)] {
+                let h = mcap::records::MessageHeader {
+                    channel_id: ch,
+                    sequence: k as u32,
+                    log_time: ns,
+                    publish_time: ns,
+                };
+                w.write_to_known_channel(&h, d.as_bytes()).unwrap();
+            }
+        }
+        w.finish().unwrap();
+    }
+    let map = tmp.path().join("map.json");
+    std::fs::write(
+        &map,
+        r#"{"ego": {"stamp_ns": "header.stamp", "vehicle_id": "name", "speed": "v_mps", "accel": "ax", "lane_id": "lane"},
+            "object_list": {"stamp_ns": "header.stamp", "objects": "tracks"},
+            "object": {"track_id": "id", "gap": "dx", "speed": "vel", "accel": "acc", "lane_id": "lane"}}"#,
+    )
+    .unwrap();
+    let opts = FleetOptions {
+        ego_topic: "/car/state".into(),
+        objects_topic: "/car/tracks".into(),
+        fields: cf_scan::ingest::fleet::FieldMap::from_file(&map).unwrap(),
+        ..Default::default()
+    };
+    let r = read_fleet(&p, &opts, &ExtractOptions::default()).unwrap();
+    assert_eq!(r.pairs.len(), 1, "{:?}", r.summary);
+    let q = &r.pairs[0];
+    assert_eq!(q.pair_id, "fleet:car-7:l5:0");
+    assert_eq!((q.follower_id, q.leader_id), (Some(7), Some(5)));
+    let s = &q.samples;
+    // 5 Hz by time, whatever the jitter: 0, 0.2, ..., 29.8 s; values linear in t.
+    assert_eq!(s.len(), 150);
+    for i in 0..s.len() {
+        let t = i as f64 * 0.2;
+        assert!((s.t_s[i] - t).abs() < 1e-9);
+        assert!((s.v_foll[i] - (20.0 + 0.1 * t)).abs() < 1e-9);
+        assert!((s.gap[i] - (40.0 - 0.5 * t)).abs() < 1e-9);
+        assert!((s.dv[i] - 0.5).abs() < 1e-9);
+    }
+    // A mapping naming a field cf-scan does not have is refused with the file named.
+    std::fs::write(&map, r#"{"ego": {"velocity": "v"}}"#).unwrap();
+    let e = cf_scan::ingest::fleet::FieldMap::from_file(&map)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("map.json") && e.contains("ego.velocity"), "{e}");
+}
+
+#[test]
+fn messages_out_of_time_order_are_merged_by_time() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = synth_dir(tmp.path(), 0.5, 6);
+    let rec = recording(&data);
+    let dir = tmp.path().join("logs");
+    let files = convert_recording(&rec, &dir, LogLayout::default()).unwrap();
+    let file = files
+        .iter()
+        .max_by_key(|f| std::fs::metadata(f).unwrap().len())
+        .unwrap();
+    // Every message with its topic, time and bytes, and the schema records.
+    let mut msgs: Vec<(String, u64, Vec<u8>)> = Vec::new();
+    let info = read_mcap(file, false, &mut |m| {
+        msgs.push((m.channel.topic.clone(), m.log_time, m.data.to_vec()));
+        Ok(())
+    })
+    .unwrap();
+    // Reverse the order inside blocks of 3 s, as a recorder with per-topic buffers may write.
+    let mut shuffled = msgs.clone();
+    shuffled.sort_by_key(|(topic, t, _)| (t / 3_000_000_000, std::cmp::Reverse(*t), topic.clone()));
+    let out = tmp.path().join("shuffled.mcap");
+    {
+        let f = std::io::BufWriter::new(std::fs::File::create(&out).unwrap());
+        let mut w = mcap::WriteOptions::new()
+            .chunk_size(Some(8192))
+            .create(f)
+            .unwrap();
+        let mut ids = HashMap::new();
+        for c in info.channels.values() {
+            let s = &info.schemas[&c.schema_id];
+            let sid = w.add_schema(&s.name, &s.encoding, &s.data).unwrap();
+            let cid = w
+                .add_channel(sid, &c.topic, &c.message_encoding, &BTreeMap::new())
+                .unwrap();
+            ids.insert(c.topic.clone(), cid);
+        }
+        for (k, (topic, t, d)) in shuffled.iter().enumerate() {
+            let h = mcap::records::MessageHeader {
+                channel_id: ids[topic],
+                sequence: k as u32,
+                log_time: *t,
+                publish_time: *t,
+            };
+            w.write_to_known_channel(&h, d).unwrap();
+        }
+        w.finish().unwrap();
+    }
+    let ex = ExtractOptions {
+        min_duration_s: 5.0,
+        ..Default::default()
+    };
+    let a = read_fleet(file, &FleetOptions::default(), &ex).unwrap();
+    let mut b = read_fleet(&out, &FleetOptions::default(), &ex).unwrap();
+    assert!(!a.pairs.is_empty());
+    assert_eq!(a.pairs.len(), b.pairs.len());
+    for (p, q) in a.pairs.iter().zip(b.pairs.iter_mut()) {
+        q.source = p.source.clone();
+        assert!(p == q, "{} differs after shuffling", p.pair_id);
+    }
+    // A reorder window shorter than the disorder drops the late messages and says so.
+    let narrow = FleetOptions {
+        reorder_window_s: 0.5,
+        ..Default::default()
+    };
+    let c = read_fleet(&out, &narrow, &ex).unwrap();
+    assert!(
+        c.summary.notes.iter().any(|n| n.contains("out of order")),
+        "{:?}",
+        c.summary.notes
+    );
+}

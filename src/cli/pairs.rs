@@ -51,6 +51,12 @@ pub struct IngestArgs {
     /// Fleet logs (MCAP): longest hole in time inside a pair, s.
     #[arg(long, default_value_t = 0.5)]
     max_hole: f64,
+    /// Fleet logs (MCAP): how far out of time order messages may come, s of log time.
+    #[arg(long, default_value_t = 60.0)]
+    reorder_window: f64,
+    /// Fleet logs (MCAP): field names of logs with other schemas (JSON, schemas/fleet.md).
+    #[arg(long)]
+    fleet_mapping: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -116,6 +122,9 @@ impl IngestArgs {
             }
             m.validate().map_err(Error::Usage)?;
         }
+        if !(self.reorder_window.is_finite() && self.reorder_window >= 0.0) {
+            return Err(Error::Usage("--reorder-window must be >= 0".into()));
+        }
         if !(self.max_hole.is_finite() && self.max_hole > 0.0) {
             return Err(Error::Usage("--max-hole must be positive".into()));
         }
@@ -125,6 +134,11 @@ impl IngestArgs {
                 objects_topic: self.objects_topic.clone(),
                 strict: self.strict,
                 max_hole_s: self.max_hole,
+                reorder_window_s: self.reorder_window,
+                fields: match &self.fleet_mapping {
+                    Some(p) => cf_scan::ingest::fleet::FieldMap::from_file(p)?,
+                    None => Default::default(),
+                },
             },
             extract,
             map,

@@ -20,6 +20,11 @@ pub struct FleetOptions {
     pub strict: bool,
     /// Longest hole in time inside a pair, s; longer holes split it.
     pub max_hole_s: f64,
+    /// Field names of logs with other schemas.
+    pub fields: FieldMap,
+    /// How far out of time order messages may come, s of log time (messages are merged by time
+    /// in a buffer this long; later ones are counted and dropped).
+    pub reorder_window_s: f64,
 }
 
 impl Default for FleetOptions {
@@ -29,6 +34,8 @@ impl Default for FleetOptions {
             objects_topic: "/perception/objects".into(),
             strict: false,
             max_hole_s: 0.5,
+            fields: FieldMap::default(),
+            reorder_window_s: 60.0,
         }
     }
 }
@@ -116,6 +123,12 @@ enum Msg {
     Proto(DynamicMessage),
 }
 
+/// One field value, whatever its encoding.
+enum Field {
+    Json(serde_json::Value),
+    Proto(Value),
+}
+
 fn pv_f64(v: &Value) -> Option<f64> {
     match v {
         Value::F64(x) => Some(*x),
@@ -129,57 +142,137 @@ fn pv_f64(v: &Value) -> Option<f64> {
 }
 
 impl Msg {
+    /// The field at `path`: a name, or names joined by `.` into nested messages.
+    fn field(&self, path: &str) -> Option<Field> {
+        let mut parts = path.split('.');
+        let first = parts.next()?;
+        let mut cur = match self {
+            Msg::Json(v) => Field::Json(v.get(first)?.clone()),
+            Msg::Proto(m) => Field::Proto(m.get_field_by_name(first)?.into_owned()),
+        };
+        for p in parts {
+            cur = match cur {
+                Field::Json(v) => Field::Json(v.get(p)?.clone()),
+                Field::Proto(Value::Message(m)) => {
+                    Field::Proto(m.get_field_by_name(p)?.into_owned())
+                }
+                Field::Proto(_) => return None,
+            };
+        }
+        Some(cur)
+    }
     fn f64(&self, name: &str) -> Option<f64> {
-        match self {
-            Msg::Json(v) => v.get(name).and_then(|x| x.as_f64()),
-            Msg::Proto(m) => m.get_field_by_name(name).and_then(|v| pv_f64(&v)),
+        match self.field(name)? {
+            Field::Json(v) => v.as_f64(),
+            Field::Proto(v) => pv_f64(&v),
         }
     }
     fn i64(&self, name: &str) -> Option<i64> {
-        match self {
-            Msg::Json(v) => v
-                .get(name)
-                .and_then(|x| x.as_i64().or_else(|| x.as_f64().map(|f| f as i64))),
-            Msg::Proto(m) => m.get_field_by_name(name).and_then(|v| match v.as_ref() {
-                Value::I64(x) => Some(*x),
-                Value::I32(x) => Some(*x as i64),
-                Value::U32(x) => Some(*x as i64),
-                Value::U64(x) => i64::try_from(*x).ok(),
+        match self.field(name)? {
+            Field::Json(x) => x.as_i64().or_else(|| x.as_f64().map(|f| f as i64)),
+            Field::Proto(v) => match v {
+                Value::I64(x) => Some(x),
+                Value::I32(x) => Some(x as i64),
+                Value::U32(x) => Some(x as i64),
+                Value::U64(x) => i64::try_from(x).ok(),
+                Value::EnumNumber(x) => Some(x as i64),
                 _ => None,
-            }),
+            },
         }
     }
     fn bool(&self, name: &str) -> Option<bool> {
-        match self {
-            Msg::Json(v) => v.get(name).and_then(|x| x.as_bool()),
-            Msg::Proto(m) => m.get_field_by_name(name).and_then(|v| v.as_bool()),
+        match self.field(name)? {
+            Field::Json(v) => v.as_bool(),
+            Field::Proto(v) => v.as_bool(),
         }
     }
     fn string(&self, name: &str) -> Option<String> {
-        match self {
-            Msg::Json(v) => v.get(name).map(|x| match x {
-                serde_json::Value::String(s) => s.clone(),
-                other => other.to_string(),
-            }),
-            Msg::Proto(m) => m
-                .get_field_by_name(name)
-                .and_then(|v| v.as_str().map(|s| s.to_string())),
+        match self.field(name)? {
+            Field::Json(serde_json::Value::String(s)) => Some(s),
+            Field::Json(other) => Some(other.to_string()),
+            Field::Proto(v) => match v {
+                Value::String(s) => Some(s),
+                other => pv_f64(&other).map(|x| x.to_string()),
+            },
         }
     }
     fn list(&self, name: &str) -> Option<Vec<Msg>> {
-        match self {
-            Msg::Json(v) => v
-                .get(name)
-                .and_then(|x| x.as_array())
+        match self.field(name)? {
+            Field::Json(v) => v
+                .as_array()
                 .map(|a| a.iter().cloned().map(Msg::Json).collect()),
-            Msg::Proto(m) => m.get_field_by_name(name).and_then(|v| {
-                v.as_list().map(|l| {
-                    l.iter()
-                        .filter_map(|x| x.as_message().cloned().map(Msg::Proto))
-                        .collect()
-                })
+            Field::Proto(v) => v.as_list().map(|l| {
+                l.iter()
+                    .filter_map(|x| x.as_message().cloned().map(Msg::Proto))
+                    .collect()
             }),
         }
+    }
+}
+
+/// Which field of a log's messages holds each of cf-scan's fields (`schemas/fleet.md`,
+/// "Other schemas"): names, or dotted paths into nested messages. Fields not named keep their
+/// cf-scan names.
+#[derive(Debug, Clone, Default, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FieldMap {
+    /// EgoState fields: stamp_ns, vehicle_id, speed, accel, lane_id, length.
+    #[serde(default)]
+    pub ego: std::collections::BTreeMap<String, String>,
+    /// ObjectList fields: stamp_ns, objects.
+    #[serde(default)]
+    pub object_list: std::collections::BTreeMap<String, String>,
+    /// TrackedObject fields: track_id, class, lane_id, in_ego_lane, gap, speed, accel, length.
+    #[serde(default)]
+    pub object: std::collections::BTreeMap<String, String>,
+}
+
+impl FieldMap {
+    const EGO: [&'static str; 6] = [
+        "stamp_ns",
+        "vehicle_id",
+        "speed",
+        "accel",
+        "lane_id",
+        "length",
+    ];
+    const LIST: [&'static str; 2] = ["stamp_ns", "objects"];
+    const OBJECT: [&'static str; 8] = [
+        "track_id",
+        "class",
+        "lane_id",
+        "in_ego_lane",
+        "gap",
+        "speed",
+        "accel",
+        "length",
+    ];
+
+    /// Reads a mapping file (JSON).
+    pub fn from_file(path: &Path) -> Result<FieldMap> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let m: FieldMap = serde_json::from_str(&text)
+            .map_err(|e| Error::input(path, format!("not a fleet field mapping: {e}")))?;
+        for (group, known, map) in [
+            ("ego", &Self::EGO[..], &m.ego),
+            ("object_list", &Self::LIST[..], &m.object_list),
+            ("object", &Self::OBJECT[..], &m.object),
+        ] {
+            if let Some(k) = map.keys().find(|k| !known.contains(&k.as_str())) {
+                return Err(Error::input(
+                    path,
+                    format!(
+                        "`{group}.{k}` is not a cf-scan field (known: {})",
+                        known.join(", ")
+                    ),
+                ));
+            }
+        }
+        Ok(m)
+    }
+
+    fn name<'a>(map: &'a std::collections::BTreeMap<String, String>, field: &'a str) -> &'a str {
+        map.get(field).map_or(field, |s| s.as_str())
     }
 }
 
@@ -265,8 +358,17 @@ pub fn read_fleet(
     opts: &FleetOptions,
     extract: &crate::pairs::ExtractOptions,
 ) -> Result<FleetRead> {
-    let mut egos: Vec<Ego> = Vec::new();
-    let mut lists: Vec<(f64, Vec<Ahead>)> = Vec::new();
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let mut summary = SourceSummary {
+        source: path.display().to_string(),
+        layout: "mcap-fleet".into(),
+        ..Default::default()
+    };
+    summary.declare(&["non_finite", "too_short"]);
+    let mut b = Builder::new(path, &stem, opts, extract);
     let mut vehicle: Option<String> = None;
     let mut decoders: std::collections::HashMap<u16, Decoder> = Default::default();
     let mut bad: (usize, Option<String>) = (0, None);
@@ -291,33 +393,62 @@ pub fn read_fleet(
                 return Ok(());
             }
         };
-        let stamp = msg.i64("stamp_ns").filter(|s| *s != 0);
+        let fm = &opts.fields;
+        let (e, l, ob) = (&fm.ego, &fm.object_list, &fm.object);
+        let n = FieldMap::name;
+        let stamp_field = if is_ego {
+            n(e, "stamp_ns")
+        } else {
+            n(l, "stamp_ns")
+        };
+        let stamp = msg.i64(stamp_field).filter(|s| *s != 0);
         let t = stamp.map_or(m.log_time as f64 * 1e-9, |s| s as f64 * 1e-9);
         if is_ego {
-            let (Some(v), Some(a)) = (msg.f64("speed"), msg.f64("accel")) else {
-                note_bad("ego state without `speed` or `accel`".into(), m.log_time);
+            let (Some(v), Some(a)) = (msg.f64(n(e, "speed")), msg.f64(n(e, "accel"))) else {
+                note_bad(
+                    format!(
+                        "ego state without `{}` or `{}`",
+                        n(e, "speed"),
+                        n(e, "accel")
+                    ),
+                    m.log_time,
+                );
                 return Ok(());
             };
             if vehicle.is_none() {
-                vehicle = msg.string("vehicle_id").filter(|s| !s.is_empty());
+                vehicle = msg.string(n(e, "vehicle_id")).filter(|s| !s.is_empty());
+                if let Some(v) = &vehicle {
+                    b.name = v.clone();
+                }
             }
-            egos.push(Ego {
-                t,
-                v,
-                a,
-                lane: msg.i64("lane_id").unwrap_or(0),
-                len: msg.f64("length").unwrap_or(f64::NAN),
-            });
+            b.push(
+                Event::Ego(Ego {
+                    t,
+                    v,
+                    a,
+                    lane: msg.i64(n(e, "lane_id")).unwrap_or(0),
+                    len: msg.f64(n(e, "length")).unwrap_or(f64::NAN),
+                }),
+                &mut summary,
+            );
         } else {
-            let Some(objs) = msg.list("objects") else {
+            let Some(objs) = msg.list(n(l, "objects")) else {
                 // An empty repeated field is absent in JSON written by some tools.
-                lists.push((t, Vec::new()));
+                b.push(Event::List(t, Vec::new()), &mut summary);
                 return Ok(());
             };
             let mut ahead = Vec::new();
             for o in objs {
-                let (Some(track), Some(gap)) = (o.i64("track_id"), o.f64("gap")) else {
-                    note_bad("object without `track_id` or `gap`".into(), m.log_time);
+                let (Some(track), Some(gap)) = (o.i64(n(ob, "track_id")), o.f64(n(ob, "gap")))
+                else {
+                    note_bad(
+                        format!(
+                            "object without `{}` or `{}`",
+                            n(ob, "track_id"),
+                            n(ob, "gap")
+                        ),
+                        m.log_time,
+                    );
                     continue;
                 };
                 if gap <= 0.0 {
@@ -325,20 +456,19 @@ pub fn read_fleet(
                 }
                 ahead.push(Ahead {
                     track,
-                    lane: o.i64("lane_id").unwrap_or(0),
-                    in_lane: o.bool("in_ego_lane").unwrap_or(false),
+                    lane: o.i64(n(ob, "lane_id")).unwrap_or(0),
+                    in_lane: o.bool(n(ob, "in_ego_lane")).unwrap_or(false),
                     gap,
-                    v: o.f64("speed").unwrap_or(f64::NAN),
-                    a: o.f64("accel").unwrap_or(f64::NAN),
-                    len: o.f64("length").unwrap_or(f64::NAN),
+                    v: o.f64(n(ob, "speed")).unwrap_or(f64::NAN),
+                    a: o.f64(n(ob, "accel")).unwrap_or(f64::NAN),
+                    len: o.f64(n(ob, "length")).unwrap_or(f64::NAN),
                 });
             }
-            lists.push((t, ahead));
+            b.push(Event::List(t, ahead), &mut summary);
         }
         Ok(())
     })?;
-    let ego_messages = egos.len();
-    let object_messages = lists.len();
+    let (ego_messages, object_messages) = (b.ego_messages, b.object_messages);
     let has_ego = info.channels.values().any(|c| c.topic == opts.ego_topic);
     let has_obj = info
         .channels
@@ -373,18 +503,8 @@ pub fn read_fleet(
             ),
         ));
     }
-    let stem = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().to_string())
-        .unwrap_or_default();
     let name = vehicle.clone().unwrap_or(stem);
-    let mut summary = SourceSummary {
-        source: path.display().to_string(),
-        recording: name.clone(),
-        layout: "mcap-fleet".into(),
-        ..Default::default()
-    };
-    summary.declare(&["non_finite", "too_short"]);
+    summary.recording = name.clone();
     for w in &info.warnings {
         summary.notes.push(w.clone());
     }
@@ -395,13 +515,7 @@ pub fn read_fleet(
             bad.1.clone().unwrap_or_default()
         ));
     }
-    // Merge by time: messages may come out of log-time order across chunks.
-    egos.sort_by(|a, b| a.t.total_cmp(&b.t));
-    egos.dedup_by(|a, b| a.t == b.t);
-    lists.sort_by(|a, b| a.0.total_cmp(&b.0));
-    lists.dedup_by(|a, b| a.0 == b.0);
-    summary.source_rate_hz = median_rate(egos.iter().map(|e| e.t));
-    let pairs = build_pairs(&egos, &lists, &name, path, opts, extract, &mut summary);
+    let pairs = b.finish(&mut summary);
     summary.pairs = pairs.len();
     summary.frames = pairs.iter().map(|p| p.samples.len()).sum();
     Ok(FleetRead {
@@ -424,20 +538,6 @@ fn trailing_number(name: &str) -> Option<i64> {
         .rev()
         .collect();
     digits.parse().ok()
-}
-
-fn median_rate(t: impl Iterator<Item = f64>) -> f64 {
-    let t: Vec<f64> = t.collect();
-    let mut d: Vec<f64> = t
-        .windows(2)
-        .map(|w| w[1] - w[0])
-        .filter(|d| *d > 0.0)
-        .collect();
-    if d.is_empty() {
-        return f64::NAN;
-    }
-    d.sort_by(f64::total_cmp);
-    1.0 / d[d.len() / 2]
 }
 
 /// One leader observation with the ego state interpolated to its time.
@@ -465,144 +565,338 @@ fn lerp(a: f64, b: f64, w: f64) -> f64 {
     }
 }
 
-fn build_pairs(
-    egos: &[Ego],
-    lists: &[(f64, Vec<Ahead>)],
-    name: &str,
-    path: &Path,
-    opts: &FleetOptions,
-    extract: &crate::pairs::ExtractOptions,
-    summary: &mut SourceSummary,
-) -> Vec<Pair> {
-    let hole = opts.max_hole_s;
-    // Leader observations.
-    let mut obs: Vec<Obs> = Vec::new();
-    let mut j = 0usize;
-    for (t, ahead) in lists {
-        while j + 1 < egos.len() && egos[j + 1].t <= *t {
-            j += 1;
+/// A decoded message waiting in the reorder buffer.
+#[derive(Debug)]
+enum Event {
+    Ego(Ego),
+    List(f64, Vec<Ahead>),
+}
+
+impl Event {
+    fn t(&self) -> f64 {
+        match self {
+            Event::Ego(e) => e.t,
+            Event::List(t, _) => *t,
         }
-        if egos.is_empty() || egos[j].t > *t {
-            continue;
+    }
+}
+
+/// Heap entry: earliest time first; at equal times ego states before object lists, then
+/// arrival order.
+struct Queued(f64, u8, u64, Event);
+
+impl PartialEq for Queued {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o) == std::cmp::Ordering::Equal
+    }
+}
+impl Eq for Queued {}
+impl PartialOrd for Queued {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Queued {
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        // Reversed: BinaryHeap is a max-heap.
+        o.0.total_cmp(&self.0)
+            .then(o.1.cmp(&self.1))
+            .then(o.2.cmp(&self.2))
+    }
+}
+
+/// The pair being built: one leader, resampled to the output rate as observations arrive.
+struct Run {
+    track: i64,
+    t0: f64,
+    len: f64,
+    len_lead: f64,
+    last: Obs,
+    n: usize,
+    bad: bool,
+    k: i64,
+    smp: Samples,
+}
+
+/// Builds pairs from time-ordered messages in bounded memory: a reorder buffer of
+/// `reorder_window_s`, the last ego state, object lists waiting for the next ego state, and the
+/// current run (already resampled).
+struct Builder<'a> {
+    path: &'a Path,
+    opts: &'a FleetOptions,
+    dt: f64,
+    min_duration: f64,
+    /// The ego's name (vehicle id, else the file stem).
+    name: String,
+    heap: std::collections::BinaryHeap<Queued>,
+    seq: u64,
+    max_t: f64,
+    /// Time of the last event taken out of the buffer.
+    watermark: f64,
+    late: usize,
+    prev_ego: Option<Ego>,
+    last_list_t: f64,
+    pending: std::collections::VecDeque<(f64, Vec<Ahead>)>,
+    run: Option<Run>,
+    count: std::collections::HashMap<i64, usize>,
+    pairs: Vec<Pair>,
+    ego_dts: Vec<f64>,
+    ego_messages: usize,
+    object_messages: usize,
+}
+
+impl<'a> Builder<'a> {
+    fn new(
+        path: &'a Path,
+        stem: &str,
+        opts: &'a FleetOptions,
+        extract: &crate::pairs::ExtractOptions,
+    ) -> Self {
+        Builder {
+            path,
+            opts,
+            dt: 1.0 / extract.rate_hz,
+            min_duration: extract.min_duration_s,
+            name: stem.to_string(),
+            heap: Default::default(),
+            seq: 0,
+            max_t: f64::NEG_INFINITY,
+            watermark: f64::NEG_INFINITY,
+            late: 0,
+            prev_ego: None,
+            last_list_t: f64::NAN,
+            pending: Default::default(),
+            run: None,
+            count: Default::default(),
+            pairs: Vec::new(),
+            ego_dts: Vec::new(),
+            ego_messages: 0,
+            object_messages: 0,
         }
-        let e0 = &egos[j];
-        let (v, a, lane) = if e0.t == *t {
-            (e0.v, e0.a, e0.lane)
-        } else if j + 1 < egos.len() && egos[j + 1].t - e0.t <= hole {
-            let e1 = &egos[j + 1];
-            let w = (t - e0.t) / (e1.t - e0.t);
-            let lane = if w < 0.5 { e0.lane } else { e1.lane };
-            (lerp(e0.v, e1.v, w), lerp(e0.a, e1.a, w), lane)
-        } else {
-            continue;
-        };
+    }
+
+    fn push(&mut self, ev: Event, summary: &mut SourceSummary) {
+        let t = ev.t();
+        if !t.is_finite() || t < self.watermark {
+            self.late += 1;
+            return;
+        }
+        match &ev {
+            Event::Ego(_) => self.ego_messages += 1,
+            Event::List(..) => self.object_messages += 1,
+        }
+        let kind = u8::from(matches!(ev, Event::List(..)));
+        self.heap.push(Queued(t, kind, self.seq, ev));
+        self.seq += 1;
+        self.max_t = self.max_t.max(t);
+        while self
+            .heap
+            .peek()
+            .is_some_and(|q| q.0 < self.max_t - self.opts.reorder_window_s)
+        {
+            let q = self.heap.pop().expect("peeked");
+            self.watermark = q.0;
+            self.process(q.3, summary);
+        }
+    }
+
+    fn process(&mut self, ev: Event, summary: &mut SourceSummary) {
+        match ev {
+            Event::Ego(e) => {
+                if let Some(p) = &self.prev_ego {
+                    if e.t == p.t {
+                        return;
+                    }
+                    if self.ego_dts.len() < 10_000 {
+                        self.ego_dts.push(e.t - p.t);
+                    }
+                }
+                while let Some((t, _)) = self.pending.front() {
+                    if *t > e.t {
+                        break;
+                    }
+                    let (t, ahead) = self.pending.pop_front().expect("front");
+                    let state = match &self.prev_ego {
+                        _ if t == e.t => Some((e.v, e.a, e.lane, e.len)),
+                        Some(p) if t == p.t => Some((p.v, p.a, p.lane, p.len)),
+                        Some(p) if p.t < t && e.t - p.t <= self.opts.max_hole_s => {
+                            let w = (t - p.t) / (e.t - p.t);
+                            let lane = if w < 0.5 { p.lane } else { e.lane };
+                            Some((lerp(p.v, e.v, w), lerp(p.a, e.a, w), lane, p.len))
+                        }
+                        _ => None,
+                    };
+                    if let Some(st) = state {
+                        self.observe(t, &ahead, st, summary);
+                    }
+                }
+                self.prev_ego = Some(e);
+            }
+            Event::List(t, ahead) => {
+                if t == self.last_list_t {
+                    return;
+                }
+                self.last_list_t = t;
+                self.pending.push_back((t, ahead));
+            }
+        }
+    }
+
+    /// One object list with the ego state (v, a, lane, length) at its time.
+    fn observe(
+        &mut self,
+        t: f64,
+        ahead: &[Ahead],
+        (v, a, lane, len): (f64, f64, i64, f64),
+        summary: &mut SourceSummary,
+    ) {
         let leader = ahead
             .iter()
             .filter(|o| o.in_lane || (o.lane != 0 && o.lane == lane))
             .min_by(|x, y| x.gap.total_cmp(&y.gap));
-        if let Some(l) = leader {
-            obs.push(Obs {
-                t: *t,
-                track: l.track,
-                gap: l.gap,
-                v_lead: l.v,
-                a_lead: l.a,
-                len_lead: l.len,
-                v,
-                a,
-                lane,
-                len: e0.len,
-            });
-        }
-    }
-    // Runs: same leader, no hole longer than `hole`.
-    let mut runs: Vec<std::ops::Range<usize>> = Vec::new();
-    let mut s = 0;
-    for i in 1..=obs.len() {
-        if i == obs.len() || obs[i].track != obs[i - 1].track || obs[i].t - obs[i - 1].t > hole {
-            if i > s {
-                runs.push(s..i);
-            }
-            s = i;
-        }
-    }
-    let dt = 1.0 / extract.rate_hz;
-    let mut count: std::collections::HashMap<i64, usize> = Default::default();
-    let mut pairs = Vec::new();
-    for r in runs {
-        summary.candidates += 1;
-        let o = &obs[r.clone()];
-        let k = {
-            let c = count.entry(o[0].track).or_default();
-            *c += 1;
-            *c - 1
+        let Some(l) = leader else {
+            // No leader at this instant: the run goes on if one returns within --max-hole.
+            return;
         };
-        let finite = o.iter().all(|x| {
-            [x.gap, x.v_lead, x.a_lead, x.v, x.a]
-                .iter()
-                .all(|v| v.is_finite())
-        });
-        if !finite {
-            summary.remove("non_finite");
-            continue;
+        let o = Obs {
+            t,
+            track: l.track,
+            gap: l.gap,
+            v_lead: l.v,
+            a_lead: l.a,
+            len_lead: l.len,
+            v,
+            a,
+            lane,
+            len,
+        };
+        let same = self
+            .run
+            .as_ref()
+            .is_some_and(|r| r.track == o.track && o.t - r.last.t <= self.opts.max_hole_s);
+        if !same {
+            self.end_run(summary);
+            summary.candidates += 1;
+            *self.count.entry(o.track).or_default() += 1;
+            let mut r = Run {
+                track: o.track,
+                t0: o.t,
+                len: o.len,
+                len_lead: o.len_lead,
+                last: o.clone(),
+                n: 1,
+                bad: false,
+                k: 1,
+                smp: Samples::default(),
+            };
+            Self::emit(&mut r, o.t, &o, &o, 0.0);
+            self.run = Some(r);
+            return;
         }
-        let src_period = if o.len() > 1 {
-            (o[o.len() - 1].t - o[0].t) / (o.len() - 1) as f64
+        let dt = self.dt;
+        let r = self.run.as_mut().expect("same run");
+        loop {
+            let tk = r.t0 + r.k as f64 * dt;
+            if tk > o.t + 1e-9 {
+                break;
+            }
+            if (tk - o.t).abs() <= 1e-9 {
+                Self::emit(r, tk, &o, &o, 0.0);
+            } else {
+                let last = r.last.clone();
+                let w = ((tk - last.t) / (o.t - last.t)).clamp(0.0, 1.0);
+                Self::emit(r, tk, &last, &o, w);
+            }
+            r.k += 1;
+        }
+        r.last = o;
+        r.n += 1;
+    }
+
+    /// Appends the sample at grid time `t`, `w` of the way from `x0` to `x1`.
+    fn emit(r: &mut Run, t: f64, x0: &Obs, x1: &Obs, w: f64) {
+        let f = |a: f64, b: f64| lerp(a, b, w);
+        let v = f(x0.v, x1.v);
+        let vl = f(x0.v_lead, x1.v_lead);
+        let vals = [
+            v,
+            f(x0.a, x1.a),
+            vl,
+            f(x0.a_lead, x1.a_lead),
+            f(x0.gap, x1.gap),
+        ];
+        if !vals.iter().all(|x| x.is_finite()) {
+            r.bad = true;
+        }
+        let s = &mut r.smp;
+        s.frame.push((t * 1000.0).round() as i64);
+        s.t_s.push(t);
+        s.v_foll.push(v);
+        s.a_foll.push(vals[1]);
+        s.v_lead.push(vl);
+        s.a_lead.push(Some(vals[3]));
+        s.dv.push(v - vl);
+        s.gap.push(vals[4]);
+        s.lane.push(Some(if w < 0.5 { x0.lane } else { x1.lane }));
+    }
+
+    fn end_run(&mut self, summary: &mut SourceSummary) {
+        let Some(r) = self.run.take() else {
+            return;
+        };
+        let span = r.last.t - r.t0;
+        let period = if r.n > 1 {
+            span / (r.n - 1) as f64
         } else {
             0.0
         };
-        let duration = o[o.len() - 1].t - o[0].t + src_period;
-        if duration < extract.min_duration_s - 1e-9 || o.len() < 2 {
+        if r.bad {
+            summary.remove("non_finite");
+            return;
+        }
+        if r.n < 2 || span + period < self.min_duration - 1e-9 {
             summary.remove("too_short");
-            continue;
+            return;
         }
-        // Resample by time from the run's first observation.
-        let mut smp = Samples::default();
-        let t0 = o[0].t;
-        let tn = o[o.len() - 1].t;
-        let mut q = 0usize;
-        let mut kk = 0i64;
-        loop {
-            let t = t0 + kk as f64 * dt;
-            if t > tn + 1e-9 {
-                break;
-            }
-            while q + 1 < o.len() && o[q + 1].t <= t + 1e-9 {
-                q += 1;
-            }
-            let (x0, x1) = (&o[q], &o[(q + 1).min(o.len() - 1)]);
-            let w = if x1.t > x0.t && (t - x0.t).abs() > 1e-9 {
-                ((t - x0.t) / (x1.t - x0.t)).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let f = |a: f64, b: f64| lerp(a, b, w);
-            let v = f(x0.v, x1.v);
-            let vl = f(x0.v_lead, x1.v_lead);
-            smp.frame.push((t * 1000.0).round() as i64);
-            smp.t_s.push(t);
-            smp.v_foll.push(v);
-            smp.a_foll.push(f(x0.a, x1.a));
-            smp.v_lead.push(vl);
-            smp.a_lead.push(Some(f(x0.a_lead, x1.a_lead)));
-            smp.dv.push(v - vl);
-            smp.gap.push(f(x0.gap, x1.gap));
-            smp.lane.push(Some(if w < 0.5 { x0.lane } else { x1.lane }));
-            kk += 1;
-        }
-        let len_lead = o[0].len_lead;
-        pairs.push(Pair {
-            pair_id: format!("fleet:{name}:l{}:{k}", o[0].track),
-            source: path.display().to_string(),
-            recording: name.to_string(),
-            follower_id: trailing_number(name),
-            leader_id: Some(o[0].track),
-            len_foll: o[0].len.is_finite().then_some(o[0].len),
-            len_lead: len_lead.is_finite().then_some(len_lead),
-            samples: smp,
+        let k = self.count[&r.track] - 1;
+        self.pairs.push(Pair {
+            pair_id: format!("fleet:{}:l{}:{k}", self.name, r.track),
+            source: self.path.display().to_string(),
+            recording: self.name.clone(),
+            follower_id: trailing_number(&self.name),
+            leader_id: Some(r.track),
+            len_foll: r.len.is_finite().then_some(r.len),
+            len_lead: r.len_lead.is_finite().then_some(r.len_lead),
+            samples: r.smp,
         });
     }
-    pairs
+
+    /// Drains the buffer, closes the last run and returns the pairs.
+    fn finish(mut self, summary: &mut SourceSummary) -> Vec<Pair> {
+        while let Some(q) = self.heap.pop() {
+            self.process(q.3, summary);
+        }
+        // Object lists at the time of the last ego state still have their ego state.
+        if let Some(p) = self.prev_ego.clone() {
+            while let Some((t, ahead)) = self.pending.pop_front() {
+                if t == p.t {
+                    self.observe(t, &ahead, (p.v, p.a, p.lane, p.len), summary);
+                }
+            }
+        }
+        self.end_run(summary);
+        let mut d = std::mem::take(&mut self.ego_dts);
+        d.retain(|x| *x > 0.0);
+        d.sort_by(f64::total_cmp);
+        summary.source_rate_hz = d.get(d.len() / 2).map_or(f64::NAN, |m| 1.0 / m);
+        if self.late > 0 {
+            summary.notes.push(format!(
+                "{} messages came more than {} s of log time out of order and were dropped (--reorder-window)",
+                self.late, self.opts.reorder_window_s
+            ));
+        }
+        self.pairs
+    }
 }
 
 /// Describes an MCAP file for `cf-scan inspect`: one JSON object with `file`, `message_count`,
