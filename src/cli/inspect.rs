@@ -163,8 +163,22 @@ fn inspect_one(p: &Path, a: &Args) -> Result<()> {
         numbers.sort();
         if numbers.is_empty() {
             let resolved = cf_scan::ingest::resolve(&[p.to_path_buf()])?;
-            for i in resolved.inputs {
-                inspect_one(i.path(), a)?;
+            // Describe every file even when some cannot be read; the count decides the status.
+            let mut failed = 0;
+            for i in &resolved.inputs {
+                if let Err(e) = inspect_one(i.path(), a) {
+                    if !a.json {
+                        eprintln!("cf-scan: error: {e}");
+                    }
+                    failed += 1;
+                }
+            }
+            if failed > 0 {
+                return Err(Error::Usage(format!(
+                    "{failed} of {} files in {} could not be read",
+                    resolved.inputs.len(),
+                    p.display()
+                )));
             }
             return Ok(());
         }

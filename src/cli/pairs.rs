@@ -177,6 +177,7 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
     };
     let mut checks = Vec::new();
     let mut writer = FrameWriter::create(&a.out)?;
+    let mut failed = 0usize;
     let pb = super::progress(quiet, resolved.inputs.len() as u64, "inputs");
     for input in &resolved.inputs {
         pb.set_message(
@@ -186,7 +187,17 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
                 .map(|n| n.to_string_lossy().to_string())
                 .unwrap_or_default(),
         );
-        let r = read_input(input, &opts)?;
+        let r = match read_input(input, &opts) {
+            Ok(r) => r,
+            // A fleet holds the odd broken or unrelated log: say which and go on.
+            Err(e) if matches!(input, cf_scan::ingest::Input::Mcap(_)) => {
+                eprintln!("cf-scan: error: {e}");
+                failed += 1;
+                pb.inc(1);
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
         writer.write(&r.pairs)?;
         summary.sources.push(r.summary);
         checks.push((input.path().display().to_string(), r.checks));
@@ -214,6 +225,11 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         serde_json::to_writer_pretty(&mut handle, &json).map_err(|e| Error::output(path, e))?;
         drop(handle);
         file.commit()?;
+    }
+    if failed > 0 {
+        return Err(Error::Usage(format!(
+            "{failed} input(s) could not be read (above); the frame table holds the others"
+        )));
     }
     Ok(())
 }
