@@ -11,6 +11,7 @@
 // Numeric kernels index several arrays in lockstep; index loops read better there.
 #![allow(clippy::needless_range_loop)]
 
+pub mod control;
 pub mod error;
 pub mod features;
 pub mod histogram;
