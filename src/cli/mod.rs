@@ -1,5 +1,6 @@
 //! Command-line parsing and dispatch; one file per subcommand.
 
+mod calibrate;
 mod convert;
 mod demo;
 mod fit;
@@ -45,6 +46,8 @@ enum Command {
     Inspect(inspect::Args),
     /// Convert highD recordings into fleet logs (MCAP, one per vehicle).
     Convert(convert::Args),
+    /// Calibrate an IDM policy on a subset dataset (Bayesian, NUTS).
+    Calibrate(calibrate::Args),
 }
 
 /// A progress bar over `len` items, hidden with `--quiet` or when stderr is not a terminal.
@@ -102,8 +105,17 @@ impl cf_scan::scan::Progress for Bars {
     }
 }
 
-const SUBCOMMANDS: [&str; 9] = [
-    "scan", "demo", "synth", "pairs", "fit", "score", "inspect", "convert", "help",
+const SUBCOMMANDS: [&str; 10] = [
+    "scan",
+    "demo",
+    "synth",
+    "pairs",
+    "fit",
+    "score",
+    "inspect",
+    "convert",
+    "calibrate",
+    "help",
 ];
 
 /// `cf-scan <inputs...>` is `cf-scan scan <inputs...>`: insert `scan` when the first argument
@@ -131,6 +143,7 @@ pub fn run() -> ExitCode {
         Command::Pairs(a) => pairs::run(a, cli.quiet),
         Command::Inspect(a) => inspect::run(a),
         Command::Convert(a) => convert::run(a, cli.quiet),
+        Command::Calibrate(a) => calibrate::run(a, cli.quiet),
         Command::Fit(a) => fit::run(a, cli.quiet),
         Command::Score(a) => score::run(a, cli.quiet),
     };

@@ -1,4 +1,5 @@
-//! Car-following control: the IDM ([`idm`]); Bayesian calibration and interaction-aware
-//! switching build on it.
+//! Car-following control: the IDM ([`idm`]) and its Bayesian calibration with NUTS
+//! ([`calibrate`]); interaction-aware switching builds on them.
 
+pub mod calibrate;
 pub mod idm;

@@ -1,0 +1,90 @@
+//! `cf-scan calibrate`: Bayesian IDM calibration (NUTS) on a subset dataset.
+
+use std::path::PathBuf;
+
+use cf_scan::control::calibrate::{NAMES, NutsOptions, Prior, calibrate, read_subset};
+use cf_scan::output::AtomicFile;
+use cf_scan::{Error, Result};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// A subset dataset written by `cf-scan scan` (subsets/*.parquet).
+    subset: PathBuf,
+    /// Output policy file (JSON).
+    #[arg(long)]
+    out: PathBuf,
+    /// Calibrate on the rows of this pair only (the study's per-pair setting).
+    #[arg(long)]
+    pair: Option<String>,
+    #[arg(long, default_value_t = 4)]
+    chains: usize,
+    /// Tuning (warm-up) iterations per chain.
+    #[arg(long, default_value_t = 1000)]
+    tune: u64,
+    /// Kept draws per chain.
+    #[arg(long, default_value_t = 1000)]
+    draws: u64,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[arg(long, default_value_t = 0.9)]
+    target_accept: f64,
+    /// Prior sd of log θ (all five parameters); the prior medians are the study's.
+    #[arg(long, default_value_t = 1.0)]
+    prior_sd: f64,
+    /// Time step between a row and its next speed, s.
+    #[arg(long, default_value_t = 0.2)]
+    dt: f64,
+}
+
+pub fn run(a: Args, _quiet: bool) -> Result<()> {
+    if !(a.prior_sd > 0.0 && a.dt > 0.0 && a.target_accept > 0.0 && a.target_accept < 1.0) {
+        return Err(Error::Usage(
+            "--prior-sd and --dt must be positive, --target-accept in (0, 1)".into(),
+        ));
+    }
+    let rows = read_subset(&a.subset, a.pair.as_deref())?;
+    let prior = Prior {
+        log_theta_sd: [a.prior_sd; 5],
+        ..Prior::default()
+    };
+    let o = NutsOptions {
+        chains: a.chains.max(1),
+        tune: a.tune,
+        draws: a.draws.max(4),
+        seed: a.seed,
+        target_accept: a.target_accept,
+        dt: a.dt,
+    };
+    let cal = calibrate(&rows, &prior, &o)?;
+    for (q, d) in cal.diagnostics.iter().enumerate() {
+        println!(
+            "{:>6}: median {:8.3}, 90 % [{:8.3}, {:8.3}], R-hat {:.3}, bulk ESS {:.0}",
+            NAMES[q], d.q50, d.q05, d.q95, d.rhat, d.ess_bulk
+        );
+    }
+    let min_ess = cal
+        .diagnostics
+        .iter()
+        .map(|d| d.ess_bulk)
+        .fold(f64::INFINITY, f64::min);
+    println!(
+        "{} rows, {} chains × {} draws in {:.2} s ({:.0} draws/s, min bulk ESS/s {:.0}), {} divergences",
+        rows.len(),
+        o.chains,
+        o.draws,
+        cal.seconds,
+        (o.chains as u64 * (o.draws + o.tune)) as f64 / cal.seconds,
+        min_ess / cal.seconds,
+        cal.divergences
+    );
+    for w in cal.warnings() {
+        eprintln!("cf-scan: warning: {w}");
+    }
+    let json = cal.to_json(&prior, &o, &a.subset.display().to_string(), rows.len());
+    let (file, mut h) = AtomicFile::create(&a.out)?;
+    serde_json::to_writer_pretty(&mut h, &json).map_err(|e| Error::output(&a.out, e))?;
+    drop(h);
+    file.commit()?;
+    println!("wrote {}", a.out.display());
+    Ok(())
+}

@@ -1,0 +1,635 @@
+//! Bayesian IDM calibration with NUTS (nuts-rs): the authors' i.i.d. model (method.md §2).
+//!
+//! Parameters `[v0, s0, T, a_max, b] = SCALE · θ` with `log θ_i ~ Normal(μ_i, σ_i)` (default
+//! μ = 0, σ = 1: prior medians 33 m/s, 2 m, 1.6 s, 1.5 m/s², 1.67 m/s²), acceleration noise
+//! `log σ_a ~ Normal(ln 0.3, 1)` (median 0.3 m/s²; the notebooks' Exponential(1e4) on a
+//! different scale is not reproduced), and per sampled row
+//! `v_next ~ Normal(v + a_IDM(v, dv, gap)·dt, (σ_a·dt)²)`. Rows need not be contiguous. The
+//! sampler works on `z = (log θ, log σ_a)` with the analytic gradient of the IDM.
+
+use std::collections::HashMap;
+
+use nuts_rs::{Chain, CpuLogpFunc, CpuMath, DiagNutsSettings, HasDims, LogpError, Settings};
+use rand::SeedableRng;
+use rand::rngs::Xoshiro256PlusPlus;
+
+use super::idm::Idm;
+use crate::{Error, Result};
+
+/// One calibration sample: the state at t and the follower speed one step later.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Row {
+    /// Follower speed, m/s.
+    pub v: f64,
+    /// Closing speed v − v_lead, m/s.
+    pub dv: f64,
+    /// Net gap, m.
+    pub gap: f64,
+    /// Follower speed `dt` later, m/s.
+    pub v_next: f64,
+}
+
+/// Prior of the calibration (written into the policy file).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Prior {
+    /// Scale of the parameters: `[v0, s0, T, a_max, b] = scale · θ`.
+    pub scale: [f64; 5],
+    /// Mean and sd of `log θ`.
+    pub log_theta_mean: [f64; 5],
+    pub log_theta_sd: [f64; 5],
+    /// Mean and sd of `log σ_a` (σ_a in m/s²).
+    pub log_sigma_mean: f64,
+    pub log_sigma_sd: f64,
+}
+
+impl Default for Prior {
+    fn default() -> Self {
+        Prior {
+            scale: Idm::SCALE,
+            log_theta_mean: [0.0; 5],
+            log_theta_sd: [1.0; 5],
+            log_sigma_mean: 0.3f64.ln(),
+            log_sigma_sd: 1.0,
+        }
+    }
+}
+
+/// Sampler settings.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct NutsOptions {
+    pub chains: usize,
+    pub tune: u64,
+    pub draws: u64,
+    pub seed: u64,
+    pub target_accept: f64,
+    /// Time step between a row and its next speed, s.
+    pub dt: f64,
+}
+
+impl Default for NutsOptions {
+    fn default() -> Self {
+        NutsOptions {
+            chains: 4,
+            tune: 1000,
+            draws: 1000,
+            seed: 0,
+            target_accept: 0.9,
+            dt: 0.2,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+enum DensityError {
+    #[error("the log density is not finite here")]
+    NonFinite,
+}
+
+impl LogpError for DensityError {
+    fn is_recoverable(&self) -> bool {
+        true
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Posterior {
+    rows: std::sync::Arc<Vec<Row>>,
+    prior: Prior,
+    dt: f64,
+}
+
+impl HasDims for Posterior {
+    fn dim_sizes(&self) -> HashMap<String, u64> {
+        [("unconstrained_parameter".to_string(), 6u64)]
+            .into_iter()
+            .collect()
+    }
+}
+
+impl Posterior {
+    /// Log density and gradient in z = (log θ, log σ_a).
+    fn eval(&self, z: &[f64], grad: &mut [f64]) -> f64 {
+        let p = &self.prior;
+        let mut phys = [0.0; 5];
+        for i in 0..5 {
+            phys[i] = p.scale[i] * z[i].exp();
+        }
+        let m = Idm::new(phys);
+        let sigma = z[5].exp();
+        let inv_s2 = 1.0 / (sigma * sigma);
+        let mut g_phys = [0.0; 5];
+        let mut ss = 0.0;
+        for r in self.rows.iter() {
+            let (a, g) = m.accel_grad(r.v, r.dv, r.gap);
+            let res = (r.v_next - r.v) / self.dt - a;
+            ss += res * res;
+            for i in 0..5 {
+                g_phys[i] += res * inv_s2 * g[i];
+            }
+        }
+        let n = self.rows.len() as f64;
+        let mut lp = -n * z[5] - 0.5 * ss * inv_s2;
+        for i in 0..5 {
+            let d = (z[i] - p.log_theta_mean[i]) / p.log_theta_sd[i];
+            lp -= 0.5 * d * d;
+            grad[i] = g_phys[i] * phys[i] - d / p.log_theta_sd[i];
+        }
+        let d = (z[5] - p.log_sigma_mean) / p.log_sigma_sd;
+        lp -= 0.5 * d * d;
+        grad[5] = -n + ss * inv_s2 - d / p.log_sigma_sd;
+        lp
+    }
+}
+
+impl CpuLogpFunc for Posterior {
+    type LogpError = DensityError;
+    type ExpandedVector = Vec<f64>;
+    type FlowParameters = ();
+
+    fn dim(&self) -> usize {
+        6
+    }
+
+    fn logp(
+        &mut self,
+        position: &[f64],
+        grad: &mut [f64],
+    ) -> std::result::Result<f64, DensityError> {
+        let lp = self.eval(position, grad);
+        if lp.is_finite() && grad.iter().all(|g| g.is_finite()) {
+            Ok(lp)
+        } else {
+            Err(DensityError::NonFinite)
+        }
+    }
+
+    fn expand_vector<R: rand::Rng + ?Sized>(
+        &mut self,
+        _rng: &mut R,
+        position: &[f64],
+    ) -> std::result::Result<Vec<f64>, nuts_rs::CpuMathError> {
+        Ok(position.to_vec())
+    }
+}
+
+/// Names of the sampled quantities, in draw order.
+pub const NAMES: [&str; 6] = ["v0", "s0", "T", "a_max", "b", "sigma"];
+
+/// Diagnostics of one quantity over all chains.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Diagnostic {
+    pub mean: f64,
+    pub sd: f64,
+    pub q05: f64,
+    pub q50: f64,
+    pub q95: f64,
+    /// Rank-normalised split R-hat (Vehtari et al. 2021).
+    pub rhat: f64,
+    /// Bulk effective sample size.
+    pub ess_bulk: f64,
+}
+
+/// A calibrated policy: posterior draws in physical units and diagnostics.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Calibration {
+    /// Per quantity (NAMES), draws of all chains concatenated (chain-major).
+    pub draws: Vec<Vec<f64>>,
+    pub diagnostics: Vec<Diagnostic>,
+    pub divergences: u64,
+    /// Final step size of each chain.
+    pub step_size: Vec<f64>,
+    pub seconds: f64,
+}
+
+/// Samples the posterior of `rows` under `prior`.
+pub fn calibrate(rows: &[Row], prior: &Prior, o: &NutsOptions) -> Result<Calibration> {
+    if rows.is_empty() {
+        return Err(Error::Usage("no rows to calibrate on".into()));
+    }
+    if rows.iter().any(|r| {
+        !(r.v.is_finite() && r.dv.is_finite() && r.gap.is_finite() && r.v_next.is_finite())
+    }) {
+        return Err(Error::Usage("calibration rows must be finite".into()));
+    }
+    let t0 = std::time::Instant::now();
+    let post = Posterior {
+        rows: std::sync::Arc::new(rows.to_vec()),
+        prior: prior.clone(),
+        dt: o.dt,
+    };
+    let chains: Vec<Result<ChainOut>> = {
+        use rayon::prelude::*;
+        (0..o.chains.max(1))
+            .into_par_iter()
+            .map(|c| run_chain(post.clone(), o, c as u64))
+            .collect()
+    };
+    let mut per_chain = Vec::new();
+    let (mut div, mut steps) = (0, Vec::new());
+    for c in chains {
+        let (d, dv, st) = c?;
+        per_chain.push(d);
+        div += dv;
+        steps.push(st);
+    }
+    // per_chain[c][draw] = z (6); to physical units per quantity.
+    let mut draws = vec![Vec::new(); 6];
+    let mut by_chain: Vec<Vec<Vec<f64>>> = vec![Vec::new(); 6];
+    for chain in &per_chain {
+        for q in 0..6 {
+            let vals: Vec<f64> = chain
+                .iter()
+                .map(|z| {
+                    if q < 5 {
+                        prior.scale[q] * z[q].exp()
+                    } else {
+                        z[5].exp()
+                    }
+                })
+                .collect();
+            draws[q].extend_from_slice(&vals);
+            by_chain[q].push(vals);
+        }
+    }
+    let diagnostics = by_chain
+        .iter()
+        .zip(&draws)
+        .map(|(c, all)| diagnose(c, all))
+        .collect();
+    Ok(Calibration {
+        draws,
+        diagnostics,
+        divergences: div,
+        step_size: steps,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Kept draws (z), divergences and the final step size of one chain.
+type ChainOut = (Vec<Vec<f64>>, u64, f64);
+
+fn run_chain(post: Posterior, o: &NutsOptions, chain: u64) -> Result<ChainOut> {
+    let mut settings = DiagNutsSettings {
+        num_tune: o.tune,
+        num_draws: o.draws,
+        ..Default::default()
+    };
+    settings.adapt_options.step_size_settings.target_accept = o.target_accept;
+    let mut rng =
+        Xoshiro256PlusPlus::seed_from_u64(o.seed.wrapping_mul(0x9E37_79B9).wrapping_add(chain));
+    let math = CpuMath::new(post);
+    fn err<E: std::fmt::Display>(chain: u64) -> impl Fn(E) -> Error {
+        move |e| Error::Usage(format!("NUTS chain {chain}: {e}"))
+    }
+    let mut sampler = settings
+        .new_chain(chain, math, &mut rng)
+        .map_err(err(chain))?;
+    // Start near the prior medians, jittered per chain.
+    let jitter = |k: u64| ((chain * 7 + k) as f64 * 0.618_034).fract() - 0.5;
+    let start: Vec<f64> = (0..6).map(|k| 0.2 * jitter(k as u64)).collect();
+    sampler.set_position(&start).map_err(err(chain))?;
+    let mut out = Vec::with_capacity(o.draws as usize);
+    let mut div = 0;
+    let mut step = f64::NAN;
+    for _ in 0..(o.tune + o.draws) {
+        let (draw, info) = sampler.draw().map_err(err(chain))?;
+        if !info.tuning {
+            out.push(draw.to_vec());
+            div += u64::from(info.diverging);
+            step = info.step_size;
+        }
+    }
+    Ok((out, div, step))
+}
+
+/// Inverse standard normal CDF (Acklam's rational approximation, relative error < 1.2e-9; a
+/// dozen lines, so not worth a statistics crate).
+fn norm_ppf(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969683028665376e1,
+        2.209460984245205e2,
+        -2.759285104469687e2,
+        1.383_577_518_672_69e2,
+        -3.066479806614716e1,
+        2.506628277459239,
+    ];
+    const B: [f64; 5] = [
+        -5.447609879822406e1,
+        1.615858368580409e2,
+        -1.556989798598866e2,
+        6.680131188771972e1,
+        -1.328068155288572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784894002430293e-3,
+        -3.223964580411365e-1,
+        -2.400758277161838,
+        -2.549732539343734,
+        4.374664141464968,
+        2.938163982698783,
+    ];
+    const D: [f64; 4] = [
+        7.784695709041462e-3,
+        3.224671290700398e-1,
+        2.445134137142996,
+        3.754408661907416,
+    ];
+    let pl = 0.02425;
+    if p < pl {
+        let q = (-2.0 * p.ln()).sqrt();
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    } else if p <= 1.0 - pl {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    } else {
+        -norm_ppf(1.0 - p)
+    }
+}
+
+/// Split chains into halves.
+fn split(chains: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    chains
+        .iter()
+        .flat_map(|c| {
+            let h = c.len() / 2;
+            [c[..h].to_vec(), c[c.len() - h..].to_vec()]
+        })
+        .collect()
+}
+
+/// Classic R-hat of equal-length chains.
+fn rhat_of(chains: &[Vec<f64>]) -> f64 {
+    let m = chains.len() as f64;
+    let n = chains[0].len() as f64;
+    let means: Vec<f64> = chains.iter().map(|c| c.iter().sum::<f64>() / n).collect();
+    let grand = means.iter().sum::<f64>() / m;
+    let b = n / (m - 1.0) * means.iter().map(|x| (x - grand).powi(2)).sum::<f64>();
+    let w = chains
+        .iter()
+        .zip(&means)
+        .map(|(c, mu)| c.iter().map(|x| (x - mu).powi(2)).sum::<f64>() / (n - 1.0))
+        .sum::<f64>()
+        / m;
+    (((n - 1.0) / n * w + b / n) / w).sqrt()
+}
+
+/// ESS of equal-length chains (Geyer's initial monotone sequence, as Stan / ArviZ).
+fn ess_of(chains: &[Vec<f64>]) -> f64 {
+    let m = chains.len();
+    let n = chains[0].len();
+    let means: Vec<f64> = chains
+        .iter()
+        .map(|c| c.iter().sum::<f64>() / n as f64)
+        .collect();
+    let acov = |c: &Vec<f64>, mu: f64, lag: usize| {
+        (0..n - lag)
+            .map(|i| (c[i] - mu) * (c[i + lag] - mu))
+            .sum::<f64>()
+            / n as f64
+    };
+    let w = chains
+        .iter()
+        .zip(&means)
+        .map(|(c, &mu)| acov(c, mu, 0) * n as f64 / (n as f64 - 1.0))
+        .sum::<f64>()
+        / m as f64;
+    let grand = means.iter().sum::<f64>() / m as f64;
+    let b_over_n = if m > 1 {
+        means.iter().map(|x| (x - grand).powi(2)).sum::<f64>() / (m as f64 - 1.0)
+    } else {
+        0.0
+    };
+    let var_plus = w * (n as f64 - 1.0) / n as f64 + b_over_n;
+    if var_plus.is_nan() || var_plus <= 0.0 {
+        return f64::NAN;
+    }
+    let rho = |lag: usize| {
+        let mean_acov = chains
+            .iter()
+            .zip(&means)
+            .map(|(c, &mu)| acov(c, mu, lag))
+            .sum::<f64>()
+            / m as f64;
+        1.0 - (w - mean_acov) / var_plus
+    };
+    let mut tau = -1.0;
+    let mut prev_pair = f64::INFINITY;
+    let mut t = 0;
+    while t + 1 < n {
+        let pair = rho(t) + rho(t + 1);
+        if pair < 0.0 {
+            break;
+        }
+        let pair = pair.min(prev_pair);
+        tau += 2.0 * pair;
+        prev_pair = pair;
+        t += 2;
+    }
+    (m * n) as f64 / tau.max(1.0 / (m * n) as f64)
+}
+
+fn diagnose(chains: &[Vec<f64>], all: &[f64]) -> Diagnostic {
+    let mut sorted = all.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let q = |p: f64| crate::scan::stats::quantile_sorted(&sorted, p);
+    let n = all.len() as f64;
+    let mean = all.iter().sum::<f64>() / n;
+    let sd = (all.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    // Rank-normalise the pooled draws, then split.
+    let ranks = crate::scan::stats::average_ranks(all);
+    let s = all.len() as f64;
+    let z: Vec<f64> = ranks
+        .iter()
+        .map(|r| norm_ppf((r - 0.375) / (s + 0.25)))
+        .collect();
+    let len = chains[0].len();
+    let zc: Vec<Vec<f64>> = z.chunks(len).map(|c| c.to_vec()).collect();
+    let sp = split(&zc);
+    let ok = sp.len() >= 2 && sp[0].len() >= 4;
+    Diagnostic {
+        mean,
+        sd,
+        q05: q(0.05),
+        q50: q(0.5),
+        q95: q(0.95),
+        rhat: if ok { rhat_of(&sp) } else { f64::NAN },
+        ess_bulk: if ok { ess_of(&sp) } else { f64::NAN },
+    }
+}
+
+/// Reads calibration rows from a subset dataset (`schemas/subsets.md`): `v_foll`, `dv`, `gap`,
+/// `v_foll_next`, optionally only the rows of `pair`.
+pub fn read_subset(path: &std::path::Path, pair: Option<&str>) -> Result<Vec<Row>> {
+    use arrow::array::{Array, Float64Array, StringArray};
+    let mut rows = Vec::new();
+    for b in crate::output::read_batches(path)? {
+        let f = |n: &str| -> Result<&Float64Array> {
+            b.column_by_name(n)
+                .and_then(|c| c.as_any().downcast_ref::<Float64Array>())
+                .ok_or_else(|| Error::input(path, format!("no float64 column `{n}` (a subset dataset has v_foll, dv, gap, v_foll_next)")))
+        };
+        let (v, dv, gap, vn) = (f("v_foll")?, f("dv")?, f("gap")?, f("v_foll_next")?);
+        let ids = b
+            .column_by_name("pair_id")
+            .and_then(|c| c.as_any().downcast_ref::<StringArray>());
+        for i in 0..b.num_rows() {
+            if let Some(p) = pair
+                && ids.is_none_or(|ids| ids.value(i) != p)
+            {
+                continue;
+            }
+            let r = Row {
+                v: v.value(i),
+                dv: dv.value(i),
+                gap: gap.value(i),
+                v_next: vn.value(i),
+            };
+            if [r.v, r.dv, r.gap, r.v_next].iter().any(|x| !x.is_finite()) || r.gap <= 0.0 {
+                return Err(Error::input(
+                    path,
+                    format!("row {i}: non-finite value or non-positive gap"),
+                ));
+            }
+            rows.push(r);
+        }
+    }
+    if rows.is_empty() {
+        return Err(Error::input(
+            path,
+            match pair {
+                Some(p) => format!("no rows of pair `{p}`"),
+                None => "no rows".to_string(),
+            },
+        ));
+    }
+    Ok(rows)
+}
+
+impl Calibration {
+    /// The policy file (`schemas/idm-policy.md`).
+    pub fn to_json(
+        &self,
+        prior: &Prior,
+        o: &NutsOptions,
+        source: &str,
+        rows: usize,
+    ) -> serde_json::Value {
+        let mut draws = serde_json::Map::new();
+        let mut diag = serde_json::Map::new();
+        for (q, name) in NAMES.iter().enumerate() {
+            draws.insert(name.to_string(), serde_json::json!(self.draws[q]));
+            diag.insert(name.to_string(), serde_json::json!(self.diagnostics[q]));
+        }
+        let min_ess = self
+            .diagnostics
+            .iter()
+            .map(|d| d.ess_bulk)
+            .fold(f64::INFINITY, f64::min);
+        serde_json::json!({
+            "format": "cf-scan/idm-policy",
+            "version": 1,
+            "model": "IDM, i.i.d. Gaussian acceleration noise (method.md §2); desired gap clamped at s0 (control::idm)",
+            "delta": 4.0,
+            "source": source,
+            "rows": rows,
+            "prior": prior,
+            "sampler": o,
+            "draws": draws,
+            "diagnostics": diag,
+            "divergences": self.divergences,
+            "step_size": self.step_size,
+            "seconds": self.seconds,
+            "min_ess_bulk_per_second": min_ess / self.seconds.max(1e-9),
+        })
+    }
+
+    /// Warnings an expert wants to see: R-hat above 1.01, divergences.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        for (q, d) in self.diagnostics.iter().enumerate() {
+            if d.rhat.is_nan() || d.rhat > 1.01 {
+                w.push(format!(
+                    "R-hat of {} is {:.3} (> 1.01): run longer chains",
+                    NAMES[q], d.rhat
+                ));
+            }
+        }
+        if self.divergences > 0 {
+            w.push(format!(
+                "{} divergent transitions: raise --target-accept",
+                self.divergences
+            ));
+        }
+        w
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normal_quantiles() {
+        assert!(norm_ppf(0.5).abs() < 1e-12);
+        assert!((norm_ppf(0.975) - 1.959_963_984_540_054).abs() < 1e-8);
+        assert!((norm_ppf(0.001) + 3.090_232_306_167_813_5).abs() < 1e-8);
+    }
+
+    #[test]
+    fn diagnostics_of_independent_chains() {
+        // Four chains of i.i.d. normals: R-hat ≈ 1, ESS ≈ the number of draws.
+        use rand_distr::{Distribution, StandardNormal};
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
+        let chains: Vec<Vec<f64>> = (0..4)
+            .map(|_| (0..1000).map(|_| StandardNormal.sample(&mut rng)).collect())
+            .collect();
+        let all: Vec<f64> = chains.concat();
+        let d = diagnose(&chains, &all);
+        assert!((d.rhat - 1.0).abs() < 0.01, "{}", d.rhat);
+        assert!(d.ess_bulk > 3000.0 && d.ess_bulk < 5000.0, "{}", d.ess_bulk);
+        // A chain stuck elsewhere shows in R-hat.
+        let mut bad = chains.clone();
+        bad[0].iter_mut().for_each(|x| *x += 3.0);
+        let d = diagnose(&bad, &bad.concat());
+        assert!(d.rhat > 1.1, "{}", d.rhat);
+    }
+
+    #[test]
+    fn gradient_of_the_log_density() {
+        let rows: Vec<Row> = (0..50)
+            .map(|i| {
+                let v = 10.0 + 0.3 * i as f64;
+                Row {
+                    v,
+                    dv: (i % 7) as f64 - 3.0,
+                    gap: 15.0 + i as f64,
+                    v_next: v + 0.05 * ((i % 5) as f64 - 2.0),
+                }
+            })
+            .collect();
+        let post = Posterior {
+            rows: std::sync::Arc::new(rows),
+            prior: Prior::default(),
+            dt: 0.2,
+        };
+        let z = [0.1, -0.2, 0.05, 0.2, -0.1, (0.4f64).ln()];
+        let mut g = [0.0; 6];
+        post.eval(&z, &mut g);
+        for i in 0..6 {
+            let mut zp = z;
+            zp[i] += 1e-6;
+            let mut zm = z;
+            zm[i] -= 1e-6;
+            let mut tmp = [0.0; 6];
+            let fd = (post.eval(&zp, &mut tmp) - post.eval(&zm, &mut tmp)) / 2e-6;
+            assert!(
+                (g[i] - fd).abs() < 1e-4 * fd.abs().max(1.0),
+                "{i}: {} vs {fd}",
+                g[i]
+            );
+        }
+    }
+}
