@@ -34,10 +34,10 @@ fn mcap_one(p: &Path, a: &Args) -> Result<()> {
     } else if j["error"].is_null() {
         let secs = match (j["start_time_ns"].as_u64(), j["end_time_ns"].as_u64()) {
             (Some(s), Some(e)) => format!("{:.3} s", (e - s) as f64 * 1e-9),
-            _ => "no messages".into(),
+            _ => "no time range".into(),
         };
         println!(
-            "MCAP {}: {} messages over {secs}, {} chunks {:?}, summary {}, attachments {}, metadata {}{}",
+            "MCAP {}: {} messages, {secs}, {} chunks {:?}, summary {}, attachments {}, metadata {}{}",
             p.display(),
             j["message_count"],
             j["chunks"],

@@ -891,8 +891,11 @@ pub fn summary_text(s: &Value) -> String {
                 }
             }
         }
-        let shown = srcs.len().min(8);
-        for src in &srcs[..shown] {
+        // Many sources (a fleet of logs): the ones with most pairs first.
+        let mut order: Vec<&Value> = srcs.iter().collect();
+        order.sort_by_key(|x| std::cmp::Reverse(x["pairs"].as_u64().unwrap_or(0)));
+        let shown = order.len().min(8);
+        for src in &order[..shown] {
             t.push_str(&format!(
                 "  {}{}: {} pairs, {} frames\n",
                 src["source"].as_str().unwrap_or(""),
@@ -905,7 +908,14 @@ pub fn summary_text(s: &Value) -> String {
             ));
         }
         if srcs.len() > shown {
-            t.push_str(&format!("  ... and {} more sources\n", srcs.len() - shown));
+            let empty = order[shown..]
+                .iter()
+                .filter(|x| x["pairs"].as_u64() == Some(0))
+                .count();
+            t.push_str(&format!(
+                "  ... and {} more sources ({empty} without pairs)\n",
+                srcs.len() - shown
+            ));
         }
         let removed: Vec<String> = rules
             .iter()
