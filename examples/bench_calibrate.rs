@@ -4,11 +4,8 @@
 //! with Gaussian acceleration noise (σ = 0.2 m/s²), runs 4 chains × (1000 tune + 1000 draws) on
 //! all cores, and prints draws/s, gradient evaluations are inside; also bulk ESS per second.
 
-use cf_scan::control::calibrate::{NAMES, NutsOptions, Prior, Row, calibrate};
+use cf_scan::control::calibrate::{NAMES, NutsOptions, Prior, calibrate, simulate_rows};
 use cf_scan::control::idm::Idm;
-use rand::rngs::Xoshiro256PlusPlus;
-use rand::{RngExt, SeedableRng};
-use rand_distr::{Distribution, Normal};
 
 fn main() {
     let n: usize = std::env::args()
@@ -16,24 +13,7 @@ fn main() {
         .and_then(|a| a.parse().ok())
         .unwrap_or(10_000);
     let truth = [30.0, 2.5, 1.3, 1.2, 2.0];
-    let m = Idm::new(truth);
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
-    let noise = Normal::new(0.0, 0.2).unwrap();
-    let dvs = Normal::new(0.0, 1.5).unwrap();
-    let rows: Vec<Row> = (0..n)
-        .map(|_| {
-            let v: f64 = rng.random_range(3.0..30.0);
-            let gap = m.equilibrium_gap(v) * rng.random_range(0.5..1.8);
-            let dv = dvs.sample(&mut rng);
-            let a = m.accel(v, dv, gap) + noise.sample(&mut rng);
-            Row {
-                v,
-                dv,
-                gap,
-                v_next: v + a * 0.2,
-            }
-        })
-        .collect();
+    let rows = simulate_rows(&Idm::new(truth), 0.2, n, 3);
     let o = NutsOptions::default();
     let cal = calibrate(&rows, &Prior::default(), &o).expect("calibration");
     let total = (o.chains as u64 * (o.tune + o.draws)) as f64;

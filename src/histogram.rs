@@ -168,20 +168,8 @@ impl HistogramSet {
 
     /// Counts one frame of `source`/`recording`; `values` in the order of `scores`.
     pub fn add(&mut self, source: &str, recording: &str, values: &[f64]) {
-        for g in [
-            Group::All,
-            Group::Source(source.to_string()),
-            Group::Recording(source.to_string(), recording.to_string()),
-        ] {
-            let scores = &self.scores;
-            let hs = self
-                .groups
-                .entry(g)
-                .or_insert_with(|| scores.iter().map(|(_, b, _)| Histogram::new(b)).collect());
-            for ((h, (_, b, _)), &v) in hs.iter_mut().zip(scores).zip(values) {
-                h.add(b, v);
-            }
-        }
+        let columns: Vec<&[f64]> = values.iter().map(std::slice::from_ref).collect();
+        self.add_many(source, recording, &columns);
     }
 
     /// Adds many frames of one source/recording at once (avoids a key lookup per frame).

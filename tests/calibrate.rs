@@ -1,35 +1,13 @@
 //! Bayesian IDM calibration recovers known parameters from simulated data.
 
-use cf_scan::control::calibrate::{NAMES, NutsOptions, Prior, Row, calibrate};
+use cf_scan::control::calibrate::{NAMES, NutsOptions, Prior, Row, calibrate, simulate_rows};
 use cf_scan::control::idm::Idm;
-use rand::rngs::Xoshiro256PlusPlus;
-use rand::{RngExt, SeedableRng};
-use rand_distr::{Distribution, Normal};
 
 const TRUTH: [f64; 5] = [30.0, 2.5, 1.3, 1.2, 2.0];
 const SIGMA: f64 = 0.2;
 
-/// Samples from a known IDM plus Gaussian acceleration noise, over realistic states: speeds
-/// 3–30 m/s, gaps 0.5–1.8 × the equilibrium gap, closing speeds around 0.
 fn simulate(n: usize, seed: u64) -> Vec<Row> {
-    let m = Idm::new(TRUTH);
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let noise = Normal::new(0.0, SIGMA).unwrap();
-    let dvs = Normal::new(0.0, 1.5).unwrap();
-    (0..n)
-        .map(|_| {
-            let v: f64 = rng.random_range(3.0..30.0);
-            let gap = m.equilibrium_gap(v) * rng.random_range(0.5..1.8);
-            let dv = dvs.sample(&mut rng);
-            let a = m.accel(v, dv, gap) + noise.sample(&mut rng);
-            Row {
-                v,
-                dv,
-                gap,
-                v_next: v + a * 0.2,
-            }
-        })
-        .collect()
+    simulate_rows(&Idm::new(TRUTH), SIGMA, n, seed)
 }
 
 fn truth(q: usize) -> f64 {

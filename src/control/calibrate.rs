@@ -460,6 +460,31 @@ fn diagnose(chains: &[Vec<f64>], all: &[f64]) -> Diagnostic {
     }
 }
 
+/// Rows simulated from a known IDM plus Gaussian acceleration noise of sd `sigma` (m/s²), over
+/// realistic states: speeds 3–30 m/s, gaps 0.5–1.8 × the equilibrium gap, closing speeds
+/// Normal(0, 1.5 m/s); `dt` = 0.2 s. For recovery tests and benchmarks.
+pub fn simulate_rows(truth: &Idm, sigma: f64, n: usize, seed: u64) -> Vec<Row> {
+    use rand::RngExt;
+    use rand_distr::{Distribution, Normal};
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let noise = Normal::new(0.0, sigma).expect("sigma >= 0");
+    let dvs = Normal::new(0.0, 1.5).expect("valid");
+    (0..n)
+        .map(|_| {
+            let v: f64 = rng.random_range(3.0..30.0);
+            let gap = truth.equilibrium_gap(v) * rng.random_range(0.5..1.8);
+            let dv = dvs.sample(&mut rng);
+            let a = truth.accel(v, dv, gap) + noise.sample(&mut rng);
+            Row {
+                v,
+                dv,
+                gap,
+                v_next: v + a * 0.2,
+            }
+        })
+        .collect()
+}
+
 /// Reads calibration rows from a subset dataset (`schemas/subsets.md`): `v_foll`, `dv`, `gap`,
 /// `v_foll_next`, optionally only the rows of `pair`.
 pub fn read_subset(path: &std::path::Path, pair: Option<&str>) -> Result<Vec<Row>> {
