@@ -117,18 +117,7 @@ fn highd_round_trip_through_mcap_gives_the_same_pairs_and_scores() {
 
     // The same model scores both inputs identically: scan the CSVs and the logs.
     let model = tmp.path().join("model.json");
-    let o = cf_scan(&[
-        "fit",
-        data.to_str().unwrap(),
-        "--out",
-        model.to_str().unwrap(),
-        "--components",
-        "2",
-        "--n-init",
-        "1",
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::fit_small_model(&data, &model, 2);
     let mut scores: Vec<HashMap<(String, i64), (f64, f64)>> = Vec::new();
     for (name, input) in [("a", data.clone()), ("b", tmp.path().join("logs0"))] {
         let out = tmp.path().join(format!("scores-{name}.parquet"));
@@ -142,24 +131,10 @@ fn highd_round_trip_through_mcap_gives_the_same_pairs_and_scores() {
             "--quiet",
         ]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let mut m = HashMap::new();
-        for b in cf_scan::output::read_batches(&out).unwrap() {
-            use arrow::array::{Array, Float64Array, Int64Array, StringArray};
-            let id = b.column_by_name("pair_id").unwrap();
-            let id = id.as_any().downcast_ref::<StringArray>().unwrap();
-            let fr = b.column_by_name("frame").unwrap();
-            let fr = fr.as_any().downcast_ref::<Int64Array>().unwrap();
-            let js = b.column_by_name("js").unwrap();
-            let js = js.as_any().downcast_ref::<Float64Array>().unwrap();
-            let w2 = b.column_by_name("w2").unwrap();
-            let w2 = w2.as_any().downcast_ref::<Float64Array>().unwrap();
-            for i in 0..b.num_rows() {
-                m.insert(
-                    (id.value(i).to_string(), fr.value(i)),
-                    (js.value(i), w2.value(i)),
-                );
-            }
-        }
+        let m: HashMap<(String, i64), (f64, f64)> = common::read_scores(&out)
+            .into_iter()
+            .map(|(id, f, js, w2)| ((id, f), (js, w2)))
+            .collect();
         scores.push(m);
     }
     // Map highD pair ids to fleet pair ids through the pairs themselves.

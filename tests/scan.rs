@@ -43,7 +43,6 @@ type Eligible = (i64, f64, f64, f64, f64);
 
 /// The rows of scores.parquet and its column names.
 fn scores(dir: &Path) -> (Vec<ScoreRow>, Vec<String>) {
-    let mut rows = Vec::new();
     let batches = read_batches(dir.join("scores.parquet")).unwrap();
     let names: Vec<String> = batches[0]
         .schema()
@@ -51,23 +50,7 @@ fn scores(dir: &Path) -> (Vec<ScoreRow>, Vec<String>) {
         .iter()
         .map(|f| f.name().clone())
         .collect();
-    for b in &batches {
-        let (id, fr, js, w2) = (
-            col_str(b, "pair_id"),
-            col_i64(b, "frame"),
-            col_f64(b, "js"),
-            col_f64(b, "w2"),
-        );
-        for i in 0..b.num_rows() {
-            rows.push((
-                id.value(i).to_string(),
-                fr.value(i),
-                js.value(i),
-                w2.value(i),
-            ));
-        }
-    }
-    (rows, names)
+    (common::read_scores(&dir.join("scores.parquet")), names)
 }
 
 struct SubsetRow {
@@ -319,18 +302,7 @@ fn scan_per_population_by_w2_with_a_given_model() {
     let tmp = tempfile::tempdir().unwrap();
     let data = synth_dir(tmp.path(), 1.5, 8);
     let model = tmp.path().join("model.json");
-    let o = cf_scan(&[
-        "fit",
-        data.to_str().unwrap(),
-        "--out",
-        model.to_str().unwrap(),
-        "--components",
-        "2",
-        "--n-init",
-        "1",
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::fit_small_model(&data, &model, 2);
     let out = tmp.path().join("nested").join("scan");
     let o = cf_scan(&[
         "scan",

@@ -34,3 +34,48 @@ pub fn listing(dir: &Path) -> Vec<String> {
     v.sort();
     v
 }
+
+/// The rows of a scores table: (pair_id, frame, js, w2).
+pub fn read_scores(path: &Path) -> Vec<(String, i64, f64, f64)> {
+    use arrow::array::{Array, Float64Array, Int64Array, StringArray};
+    let mut rows = Vec::new();
+    for b in cf_scan::output::read_batches(path).unwrap() {
+        let col = |n: &str| {
+            b.column_by_name(n)
+                .unwrap_or_else(|| panic!("no column {n}"))
+        };
+        let id = col("pair_id")
+            .as_any()
+            .downcast_ref::<StringArray>()
+            .unwrap();
+        let fr = col("frame").as_any().downcast_ref::<Int64Array>().unwrap();
+        let js = col("js").as_any().downcast_ref::<Float64Array>().unwrap();
+        let w2 = col("w2").as_any().downcast_ref::<Float64Array>().unwrap();
+        for i in 0..b.num_rows() {
+            rows.push((
+                id.value(i).to_string(),
+                fr.value(i),
+                js.value(i),
+                w2.value(i),
+            ));
+        }
+    }
+    rows
+}
+
+/// Fits a small model (`k` components, one k-means++ run) on `data` into `model`.
+pub fn fit_small_model(data: &Path, model: &Path, k: usize) {
+    let k = k.to_string();
+    let o = cf_scan(&[
+        "fit",
+        data.to_str().unwrap(),
+        "--out",
+        model.to_str().unwrap(),
+        "--components",
+        &k,
+        "--n-init",
+        "1",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
