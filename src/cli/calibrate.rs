@@ -42,7 +42,8 @@ pub fn run(a: Args, _quiet: bool) -> Result<()> {
             "--prior-sd and --dt must be positive, --target-accept in (0, 1)".into(),
         ));
     }
-    let rows = read_subset(&a.subset, a.pair.as_deref())?;
+    let subset = read_subset(&a.subset, a.pair.as_deref())?;
+    let rows = subset.rows;
     let prior = Prior {
         log_theta_sd: [a.prior_sd; 5],
         ..Prior::default()
@@ -80,7 +81,13 @@ pub fn run(a: Args, _quiet: bool) -> Result<()> {
     for w in cal.warnings() {
         eprintln!("cf-scan: warning: {w}");
     }
-    let json = cal.to_json(&prior, &o, &a.subset.display().to_string(), rows.len());
+    let json = cal.to_json(
+        &prior,
+        &o,
+        &a.subset.display().to_string(),
+        rows.len(),
+        subset.sampling.as_ref(),
+    );
     let (file, mut h) = AtomicFile::create(&a.out)?;
     serde_json::to_writer_pretty(&mut h, &json).map_err(|e| Error::output(&a.out, e))?;
     drop(h);

@@ -485,11 +485,35 @@ pub fn simulate_rows(truth: &Idm, sigma: f64, n: usize, seed: u64) -> Vec<Row> {
         .collect()
 }
 
+/// How the rows of a subset were chosen, as far as the file shows it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Sampling {
+    /// The sampling score (`js` or `w2`) the thresholds are on, recognised from the rows: in
+    /// an interactive subset each group's threshold is its smallest chosen score, in a
+    /// non-interactive one its largest. `None` if neither score matches.
+    pub score: Option<String>,
+    /// Median of the per-group thresholds of the rows used (one group per pair, or the
+    /// population), in the unit of the score.
+    pub threshold: f64,
+    /// Distinct thresholds (groups) the median is over.
+    pub groups: usize,
+}
+
+/// Calibration rows of a subset dataset and, when its rows carry thresholds, how it was sampled.
+#[derive(Debug, Clone)]
+pub struct Subset {
+    pub rows: Vec<Row>,
+    pub sampling: Option<Sampling>,
+}
+
 /// Reads calibration rows from a subset dataset (`schemas/subsets.md`): `v_foll`, `dv`, `gap`,
-/// `v_foll_next`, optionally only the rows of `pair`.
-pub fn read_subset(path: &std::path::Path, pair: Option<&str>) -> Result<Vec<Row>> {
+/// `v_foll_next`, optionally only the rows of `pair`; `js`, `w2` and `threshold`, when present,
+/// give [`Sampling`].
+pub fn read_subset(path: &std::path::Path, pair: Option<&str>) -> Result<Subset> {
     use arrow::array::{Array, Float64Array, StringArray};
     let mut rows = Vec::new();
+    // Per group (threshold bits): (threshold, min js, max js, min w2, max w2).
+    let mut groups: std::collections::BTreeMap<u64, [f64; 5]> = Default::default();
     for b in crate::output::read_batches(path)? {
         let f = |n: &str| -> Result<&Float64Array> {
             b.column_by_name(n)
@@ -497,6 +521,11 @@ pub fn read_subset(path: &std::path::Path, pair: Option<&str>) -> Result<Vec<Row
                 .ok_or_else(|| Error::input(path, format!("no float64 column `{n}` (a subset dataset has v_foll, dv, gap, v_foll_next)")))
         };
         let (v, dv, gap, vn) = (f("v_foll")?, f("dv")?, f("gap")?, f("v_foll_next")?);
+        let opt = |n: &str| {
+            b.column_by_name(n)
+                .and_then(|c| c.as_any().downcast_ref::<Float64Array>())
+        };
+        let (js, w2, th) = (opt("js"), opt("w2"), opt("threshold"));
         let ids = b
             .column_by_name("pair_id")
             .and_then(|c| c.as_any().downcast_ref::<StringArray>());
@@ -519,6 +548,23 @@ pub fn read_subset(path: &std::path::Path, pair: Option<&str>) -> Result<Vec<Row
                 ));
             }
             rows.push(r);
+            if let Some(th) = th.filter(|t| t.is_valid(i)).map(|t| t.value(i))
+                && th.is_finite()
+            {
+                let val = |c: Option<&Float64Array>| c.map_or(f64::NAN, |c| c.value(i));
+                let (j, w) = (val(js), val(w2));
+                let g = groups.entry(th.to_bits()).or_insert([
+                    th,
+                    f64::INFINITY,
+                    f64::NEG_INFINITY,
+                    f64::INFINITY,
+                    f64::NEG_INFINITY,
+                ]);
+                g[1] = g[1].min(j);
+                g[2] = g[2].max(j);
+                g[3] = g[3].min(w);
+                g[4] = g[4].max(w);
+            }
         }
     }
     if rows.is_empty() {
@@ -530,7 +576,32 @@ pub fn read_subset(path: &std::path::Path, pair: Option<&str>) -> Result<Vec<Row
             },
         ));
     }
-    Ok(rows)
+    let sampling = (!groups.is_empty()).then(|| {
+        let g: Vec<[f64; 5]> = groups.into_values().collect();
+        // A group's threshold is its min (interactive) or max (non-interactive) chosen score.
+        let on = |lo: usize, hi: usize| g.iter().all(|x| x[0] == x[lo] || x[0] == x[hi]);
+        let score = if on(1, 2) {
+            Some("js".to_string())
+        } else if on(3, 4) {
+            Some("w2".to_string())
+        } else {
+            None
+        };
+        let mut th: Vec<f64> = g.iter().map(|x| x[0]).collect();
+        th.sort_by(f64::total_cmp);
+        let n = th.len();
+        let median = if n % 2 == 1 {
+            th[n / 2]
+        } else {
+            0.5 * (th[n / 2 - 1] + th[n / 2])
+        };
+        Sampling {
+            score,
+            threshold: median,
+            groups: n,
+        }
+    });
+    Ok(Subset { rows, sampling })
 }
 
 impl Calibration {
@@ -541,6 +612,7 @@ impl Calibration {
         o: &NutsOptions,
         source: &str,
         rows: usize,
+        sampling: Option<&Sampling>,
     ) -> serde_json::Value {
         let mut draws = serde_json::Map::new();
         let mut diag = serde_json::Map::new();
@@ -560,6 +632,7 @@ impl Calibration {
             "delta": 4.0,
             "source": source,
             "rows": rows,
+            "sampling": sampling,
             "prior": prior,
             "sampler": o,
             "draws": draws,

@@ -1,0 +1,812 @@
+//! Closed-loop simulation of calibrated IDM policies against the human follower, with
+//! interaction-aware switching (the study's π_hard and π_soft).
+//!
+//! Conventions:
+//! - The leader replays the human leader: its rear bumper is placed at the human follower's
+//!   position (trapezoid integral of the recorded speed) plus the recorded net gap, so that the
+//!   human gap is reproduced exactly and the simulated gap is `leader rear − simulated front`.
+//! - The simulation runs over the pair's longest evenly spaced stretch. Its first `h` samples
+//!   (the model's history, 1 s) are the human's; from sample `h` on the policy drives the
+//!   follower with the ballistic update of [`super::idm`] at the frame period (0.2 s).
+//! - Online intensity: before choosing the acceleration `a_i` applied over `[i, i+1]`, the
+//!   intensity is computed from the simulated follower's own last `h` samples `i−h..i−1`
+//!   (speed, closing speed, gap and the accelerations already applied), i.e. the most recent
+//!   complete window, with the same model and estimator as scoring. The model's future block
+//!   is then `a_i..a_{i+f−1}`: exactly the accelerations about to be chosen.
+//! - Hard switching uses π_int when `I > I0`, else π_non; soft switching applies
+//!   `a = ψ·a_int + (1 − ψ)·a_non` with `ψ = sigmoid((I − I0)/β)`. For the fixed policies ψ is
+//!   1 (int) or 0 (non, rand) by definition.
+//! - Each run draws one parameter set from each posterior (seeded per pair and run, the same
+//!   draws for every policy that uses that posterior: common random numbers); the IDM is
+//!   deterministic given the parameters (no acceleration noise is added).
+
+use rand::SeedableRng;
+use rand::rngs::Xoshiro256PlusPlus;
+use rayon::prelude::*;
+
+use super::idm::{Idm, ballistic_step};
+use super::policy::Policy;
+use crate::features::WindowSpec;
+use crate::intensity::{Scorer, Scratch, Which};
+use crate::pairs::Pair;
+use crate::{Error, Result};
+
+/// The policies compared in the study's Table I.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Strategy {
+    /// π_int, calibrated on the interactive frames.
+    Int,
+    /// π_non, calibrated on the non-interactive frames.
+    Non,
+    /// π_rand, calibrated on random frames (the baseline).
+    Rand,
+    /// Hard switching between π_int and π_non at I0.
+    Hard,
+    /// Soft switching: ψ-weighted blend of π_int and π_non.
+    Soft,
+}
+
+impl Strategy {
+    pub const ALL: [Strategy; 5] = [
+        Strategy::Int,
+        Strategy::Non,
+        Strategy::Rand,
+        Strategy::Hard,
+        Strategy::Soft,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Strategy::Int => "int",
+            Strategy::Non => "non",
+            Strategy::Rand => "rand",
+            Strategy::Hard => "hard",
+            Strategy::Soft => "soft",
+        }
+    }
+
+    /// The study's symbol, e.g. `π_int`.
+    pub fn label(self) -> &'static str {
+        match self {
+            Strategy::Int => "π_int",
+            Strategy::Non => "π_non",
+            Strategy::Rand => "π_rand",
+            Strategy::Hard => "π_hard",
+            Strategy::Soft => "π_soft",
+        }
+    }
+
+    /// Whether the policy needs the online intensity.
+    pub fn switches(self) -> bool {
+        matches!(self, Strategy::Hard | Strategy::Soft)
+    }
+
+    /// Parses `int,non,rand,hard,soft` (any subset, in any order; kept in the canonical order).
+    pub fn parse_list(s: &str) -> Result<Vec<Strategy>> {
+        let mut out = Vec::new();
+        for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+            let st = Strategy::ALL
+                .into_iter()
+                .find(|x| x.name() == part)
+                .ok_or_else(|| {
+                    Error::Usage(format!(
+                        "unknown policy `{part}` (expected int, non, rand, hard, soft)"
+                    ))
+                })?;
+            if !out.contains(&st) {
+                out.push(st);
+            }
+        }
+        if out.is_empty() {
+            return Err(Error::Usage("--policies is empty".into()));
+        }
+        out.sort();
+        Ok(out)
+    }
+}
+
+/// Which intensity drives the switching.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Score {
+    /// Jensen–Shannon divergence, nats.
+    Js,
+    /// Mixture 2-Wasserstein distance, m/s².
+    W2,
+}
+
+impl Score {
+    pub fn name(self) -> &'static str {
+        match self {
+            Score::Js => "js",
+            Score::W2 => "w2",
+        }
+    }
+
+    pub fn unit(self) -> &'static str {
+        match self {
+            Score::Js => "nats",
+            Score::W2 => "m/s²",
+        }
+    }
+
+    fn which(self) -> Which {
+        Which {
+            js: self == Score::Js,
+            w2: self == Score::W2,
+        }
+    }
+}
+
+/// The three calibrated posteriors of one pair (or shared by all pairs).
+#[derive(Debug, Clone, Copy)]
+pub struct Policies<'a> {
+    pub int: &'a Policy,
+    pub non: &'a Policy,
+    pub rand: &'a Policy,
+}
+
+/// Simulation settings.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SimOptions {
+    /// Runs per pair and policy, each with one posterior draw.
+    pub runs: usize,
+    pub seed: u64,
+    /// Switching threshold I0, unit of the score.
+    pub i0: f64,
+    /// Width β of the soft switch, unit of the score (> 0).
+    pub beta: f64,
+    pub score: Score,
+    /// Runs of each pair whose trajectories are kept for the recording (from run 0).
+    pub keep_runs: usize,
+}
+
+/// Default β for a threshold I0: `I0 / 4`, so that ψ(0) = sigmoid(−4) ≈ 0.018 (a frame without
+/// any interaction is driven by π_non) and ψ(2·I0) ≈ 0.982.
+pub fn default_beta(i0: f64) -> f64 {
+    i0 / 4.0
+}
+
+/// One simulated trajectory over a pair's stretch (index 0 = first sample of the stretch).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Trace {
+    pub run: usize,
+    /// Simulated follower speed, m/s.
+    pub v: Vec<f64>,
+    /// Simulated net gap, m.
+    pub gap: Vec<f64>,
+    /// Acceleration applied over `[i, i+1]`, m/s² (the human's during the warm-up; NaN at the
+    /// last sample).
+    pub a: Vec<f64>,
+    /// Online intensity before choosing `a[i]` (NaN where not computed).
+    pub intensity: Vec<f64>,
+    /// Weight ψ of π_int (NaN during the warm-up).
+    pub psi: Vec<f64>,
+}
+
+/// Metrics of one run (`schemas/simulation.md`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Metrics {
+    /// RMSE of the simulated against the human gap, m.
+    pub gap_rmse: f64,
+    /// RMSE of the simulated against the human speed, m/s.
+    pub speed_rmse: f64,
+    /// sqrt(mean(max(0, gap_human − gap_sim)²)): how much closer than the human, m.
+    pub safety_rmse: f64,
+    /// 1 if the gap reached 0 or less, else 0.
+    pub collision: f64,
+    /// Smallest simulated gap, m.
+    pub min_gap: f64,
+    /// Time with ψ > 0.5, s.
+    pub time_psi: f64,
+    /// RMS jerk of the simulated follower, m/s³.
+    pub jerk_rms: f64,
+}
+
+/// A metric: name in the CSV, heading, unit, whether lower is better (`None`: no best).
+pub struct MetricInfo {
+    pub name: &'static str,
+    pub heading: &'static str,
+    pub unit: &'static str,
+    pub lower_is_better: Option<bool>,
+    pub get: fn(&Metrics) -> f64,
+}
+
+/// The metrics in the order of the table.
+pub const METRICS: [MetricInfo; 7] = [
+    MetricInfo {
+        name: "gap_rmse",
+        heading: "RMSE of the gap",
+        unit: "m",
+        lower_is_better: Some(true),
+        get: |m| m.gap_rmse,
+    },
+    MetricInfo {
+        name: "safety_rmse",
+        heading: "Safety RMSE (closer than the human)",
+        unit: "m",
+        lower_is_better: Some(true),
+        get: |m| m.safety_rmse,
+    },
+    MetricInfo {
+        name: "speed_rmse",
+        heading: "RMSE of the speed",
+        unit: "m/s",
+        lower_is_better: Some(true),
+        get: |m| m.speed_rmse,
+    },
+    MetricInfo {
+        name: "collision",
+        heading: "Collisions (share of runs with gap ≤ 0)",
+        unit: "",
+        lower_is_better: Some(true),
+        get: |m| m.collision,
+    },
+    MetricInfo {
+        name: "min_gap",
+        heading: "Smallest gap",
+        unit: "m",
+        lower_is_better: None,
+        get: |m| m.min_gap,
+    },
+    MetricInfo {
+        name: "time_psi",
+        heading: "Time with ψ > 0.5",
+        unit: "s",
+        lower_is_better: None,
+        get: |m| m.time_psi,
+    },
+    MetricInfo {
+        name: "jerk_rms",
+        heading: "RMS jerk",
+        unit: "m/s³",
+        lower_is_better: Some(true),
+        get: |m| m.jerk_rms,
+    },
+];
+
+/// Mean and sample sd (0 for one run) of a metric over runs.
+pub fn mean_sd(vals: &[f64]) -> (f64, f64) {
+    let n = vals.len() as f64;
+    if vals.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let mean = vals.iter().sum::<f64>() / n;
+    let sd = if vals.len() > 1 {
+        (vals.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    } else {
+        0.0
+    };
+    (mean, sd)
+}
+
+/// The simulation of one pair under every requested policy.
+#[derive(Debug, Clone)]
+pub struct PairSimulation {
+    pub pair_id: String,
+    /// The simulated stretch, half-open sample range of the pair.
+    pub stretch: [usize; 2],
+    /// Samples at the start of the stretch taken from the human (the history window).
+    pub warmup: usize,
+    /// Frame period, s.
+    pub dt: f64,
+    /// The threshold I0 and width β used for this pair.
+    pub i0: f64,
+    pub beta: f64,
+    /// RMS jerk of the human follower over the simulated part, m/s³ (for reference).
+    pub human_jerk_rms: f64,
+    /// Per policy, the metrics of every run.
+    pub results: Vec<(Strategy, Vec<Metrics>)>,
+    /// Kept trajectories (`keep_runs` per policy).
+    pub traces: Vec<(Strategy, Trace)>,
+}
+
+/// The longest evenly spaced (at `dt`) stretch of a pair's samples.
+pub fn longest_stretch(t: &[f64], dt: f64) -> [usize; 2] {
+    let mut best = [0, t.len().min(1)];
+    let mut start = 0;
+    for i in 1..=t.len() {
+        let breaks = i == t.len() || ((t[i] - t[i - 1]) - dt).abs() > 1e-6 * dt.max(1.0) + 1e-9;
+        if breaks {
+            if i - start > best[1] - best[0] {
+                best = [start, i];
+            }
+            start = i;
+        }
+    }
+    best
+}
+
+fn sigmoid(x: f64) -> f64 {
+    if x >= 0.0 {
+        1.0 / (1.0 + (-x).exp())
+    } else {
+        let e = x.exp();
+        e / (1.0 + e)
+    }
+}
+
+fn pair_key(id: &str) -> u64 {
+    id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// The human data of a stretch, prepared once per pair.
+struct Stretch {
+    v_h: Vec<f64>,
+    gap_h: Vec<f64>,
+    a_h: Vec<f64>,
+    v_lead: Vec<f64>,
+    /// Leader rear bumper position, m (follower front at 0 at the first sample).
+    x_lead: Vec<f64>,
+}
+
+impl Stretch {
+    fn new(p: &Pair, r: [usize; 2]) -> Stretch {
+        let s = &p.samples;
+        let v_h = s.v_foll[r[0]..r[1]].to_vec();
+        let gap_h = s.gap[r[0]..r[1]].to_vec();
+        let t = &s.t_s[r[0]..r[1]];
+        let mut x_f = 0.0;
+        let mut x_lead = Vec::with_capacity(v_h.len());
+        for i in 0..v_h.len() {
+            if i > 0 {
+                x_f += 0.5 * (v_h[i] + v_h[i - 1]) * (t[i] - t[i - 1]);
+            }
+            x_lead.push(x_f + gap_h[i]);
+        }
+        Stretch {
+            v_h,
+            gap_h,
+            a_h: s.a_foll[r[0]..r[1]].to_vec(),
+            v_lead: s.v_lead[r[0]..r[1]].to_vec(),
+            x_lead,
+        }
+    }
+}
+
+/// Everything one run needs.
+struct RunCtx<'a> {
+    st: &'a Stretch,
+    h: usize,
+    dt: f64,
+    scorer: &'a Scorer,
+    o: &'a SimOptions,
+    key: u64,
+}
+
+impl RunCtx<'_> {
+    /// Simulates one run; `intensity_always` computes I also for the fixed policies.
+    fn run(
+        &self,
+        strategy: Strategy,
+        m: [&Idm; 3],
+        run: usize,
+        intensity_always: bool,
+        sc: &mut Scratch,
+        x: &mut Vec<f64>,
+    ) -> (Metrics, Trace) {
+        let st = self.st;
+        let (n, h, dt) = (st.v_h.len(), self.h, self.dt);
+        let mut tr = Trace {
+            run,
+            v: st.v_h[..h].to_vec(),
+            gap: st.gap_h[..h].to_vec(),
+            a: st.a_h[..h].to_vec(),
+            intensity: vec![f64::NAN; h],
+            psi: vec![f64::NAN; h],
+        };
+        tr.v.push(st.v_h[h]);
+        tr.gap.push(st.gap_h[h]);
+        // Front bumper position of the simulated follower, same origin as x_lead.
+        let mut pos = st.x_lead[h] - st.gap_h[h];
+        let mut v = st.v_h[h];
+        let need_i = strategy.switches() || intensity_always;
+        x.resize(4 * h, 0.0);
+        for i in h..n - 1 {
+            let gap = st.x_lead[i] - pos;
+            let dv = v - st.v_lead[i];
+            let intensity = if need_i {
+                for k in 0..h {
+                    let j = i - h + k;
+                    x[k] = tr.v[j];
+                    x[h + k] = tr.v[j] - st.v_lead[j];
+                    x[2 * h + k] = tr.gap[j];
+                    x[3 * h + k] = tr.a[j];
+                }
+                let s = self.scorer.score(
+                    x,
+                    self.o.score.which(),
+                    self.key ^ ((run as u64) << 32) ^ i as u64,
+                    sc,
+                );
+                let val = match self.o.score {
+                    Score::Js => s.js,
+                    Score::W2 => s.w2,
+                };
+                if val.is_finite() { val } else { 0.0 }
+            } else {
+                f64::NAN
+            };
+            let (a, psi) = match strategy {
+                Strategy::Int => (m[0].accel(v, dv, gap), 1.0),
+                Strategy::Non => (m[1].accel(v, dv, gap), 0.0),
+                Strategy::Rand => (m[2].accel(v, dv, gap), 0.0),
+                Strategy::Hard => {
+                    if intensity > self.o.i0 {
+                        (m[0].accel(v, dv, gap), 1.0)
+                    } else {
+                        (m[1].accel(v, dv, gap), 0.0)
+                    }
+                }
+                Strategy::Soft => {
+                    let psi = sigmoid((intensity - self.o.i0) / self.o.beta);
+                    (
+                        psi * m[0].accel(v, dv, gap) + (1.0 - psi) * m[1].accel(v, dv, gap),
+                        psi,
+                    )
+                }
+            };
+            tr.a.push(a);
+            tr.intensity.push(intensity);
+            tr.psi.push(psi);
+            let (v1, d) = ballistic_step(v, a, dt);
+            v = v1;
+            pos += d;
+            tr.v.push(v);
+            tr.gap.push(st.x_lead[i + 1] - pos);
+        }
+        tr.a.push(f64::NAN);
+        tr.intensity.push(f64::NAN);
+        tr.psi.push(f64::NAN);
+        (self.metrics(&tr), tr)
+    }
+
+    fn metrics(&self, tr: &Trace) -> Metrics {
+        let st = self.st;
+        let (n, h) = (st.v_h.len(), self.h);
+        let sim = h + 1..n;
+        let m = sim.len() as f64;
+        let mut se_gap = 0.0;
+        let mut se_v = 0.0;
+        let mut se_safe = 0.0;
+        let mut min_gap = f64::INFINITY;
+        for i in sim {
+            se_gap += (tr.gap[i] - st.gap_h[i]).powi(2);
+            se_v += (tr.v[i] - st.v_h[i]).powi(2);
+            se_safe += (st.gap_h[i] - tr.gap[i]).max(0.0).powi(2);
+            min_gap = min_gap.min(tr.gap[i]);
+        }
+        let controlled = h..n - 1;
+        let time_psi = controlled.clone().filter(|&i| tr.psi[i] > 0.5).count() as f64 * self.dt;
+        let jerk = rms_jerk(&tr.a[h..n - 1], self.dt);
+        Metrics {
+            gap_rmse: (se_gap / m).sqrt(),
+            speed_rmse: (se_v / m).sqrt(),
+            safety_rmse: (se_safe / m).sqrt(),
+            collision: if min_gap <= 0.0 { 1.0 } else { 0.0 },
+            min_gap,
+            time_psi,
+            jerk_rms: jerk,
+        }
+    }
+}
+
+/// RMS of the first differences of `a` over `dt`, m/s³ (0 for fewer than two values).
+pub fn rms_jerk(a: &[f64], dt: f64) -> f64 {
+    if a.len() < 2 {
+        return 0.0;
+    }
+    let s: f64 = a.windows(2).map(|w| ((w[1] - w[0]) / dt).powi(2)).sum();
+    (s / (a.len() - 1) as f64).sqrt()
+}
+
+/// Posterior draw indices of run `run` of a pair: one per posterior (int, non, rand).
+fn draw_indices(seed: u64, key: u64, run: usize, p: &Policies) -> [usize; 3] {
+    use rand::RngExt;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(
+        seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ key ^ (run as u64).rotate_left(40),
+    );
+    [
+        rng.random_range(0..p.int.draws.len()),
+        rng.random_range(0..p.non.draws.len()),
+        rng.random_range(0..p.rand.draws.len()),
+    ]
+}
+
+/// Simulates every policy of `strategies` for `o.runs` runs on pair `p`, whose frames are at
+/// the model's period `dt`. Runs are independent and computed in parallel; results do not
+/// depend on the thread count.
+pub fn simulate_pair(
+    p: &Pair,
+    pols: &Policies,
+    scorer: &Scorer,
+    spec: &WindowSpec,
+    dt: f64,
+    strategies: &[Strategy],
+    o: &SimOptions,
+) -> Result<PairSimulation> {
+    let h = spec.history;
+    let r = longest_stretch(&p.samples.t_s, dt);
+    let n = r[1] - r[0];
+    if n < h + 3 {
+        return Err(Error::Usage(format!(
+            "pair `{}`: its longest evenly spaced stretch has {n} samples; simulating needs at least {} (the {h}-sample history and two steps)",
+            p.pair_id,
+            h + 3
+        )));
+    }
+    if !(o.beta > 0.0 && o.beta.is_finite() && o.i0.is_finite()) {
+        return Err(Error::Usage(
+            "the switching threshold must be finite and β positive".into(),
+        ));
+    }
+    if o.runs == 0 {
+        return Err(Error::Usage("--runs must be at least 1".into()));
+    }
+    let st = Stretch::new(p, r);
+    if let Some(i) = (0..n).find(|&i| {
+        ![st.v_h[i], st.gap_h[i], st.a_h[i], st.v_lead[i]]
+            .iter()
+            .all(|x| x.is_finite())
+    }) {
+        return Err(Error::Usage(format!(
+            "pair `{}`: non-finite speed, gap or acceleration at sample {}",
+            p.pair_id,
+            r[0] + i
+        )));
+    }
+    let key = pair_key(&p.pair_id);
+    let ctx = RunCtx {
+        st: &st,
+        h,
+        dt,
+        scorer,
+        o,
+        key,
+    };
+    let jobs: Vec<(Strategy, usize)> = strategies
+        .iter()
+        .flat_map(|&s| (0..o.runs).map(move |r| (s, r)))
+        .collect();
+    let out: Vec<(Strategy, usize, Metrics, Option<Trace>)> = jobs
+        .par_iter()
+        .map_init(
+            || (Scratch::default(), Vec::new()),
+            |(sc, x), &(s, run)| {
+                let d = draw_indices(o.seed, key, run, pols);
+                let m = [
+                    &pols.int.draws[d[0]],
+                    &pols.non.draws[d[1]],
+                    &pols.rand.draws[d[2]],
+                ];
+                let keep = run < o.keep_runs;
+                let (met, tr) = ctx.run(s, m, run, keep, sc, x);
+                (s, run, met, keep.then_some(tr))
+            },
+        )
+        .collect();
+    let mut results: Vec<(Strategy, Vec<Metrics>)> =
+        strategies.iter().map(|&s| (s, Vec::new())).collect();
+    let mut traces = Vec::new();
+    for (s, _run, met, tr) in out {
+        results
+            .iter_mut()
+            .find(|(x, _)| *x == s)
+            .expect("listed")
+            .1
+            .push(met);
+        if let Some(tr) = tr {
+            traces.push((s, tr));
+        }
+    }
+    Ok(PairSimulation {
+        pair_id: p.pair_id.clone(),
+        stretch: r,
+        warmup: h,
+        dt,
+        i0: o.i0,
+        beta: o.beta,
+        human_jerk_rms: rms_jerk(&st.a_h[h..n - 1], dt),
+        results,
+        traces,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pairs::Samples;
+
+    fn policy(m: Idm) -> Policy {
+        Policy {
+            source: "test".into(),
+            draws: vec![m],
+            sigma: vec![0.1],
+            sampling: None,
+        }
+    }
+
+    /// A pair whose follower is the IDM `m` itself behind a leader that brakes and recovers.
+    fn idm_pair(m: &Idm, n: usize) -> Pair {
+        let dt = 0.2;
+        let mut s = Samples::default();
+        let (mut xl, mut vl) = (40.0, 20.0);
+        let (mut xf, mut vf) = (40.0 - m.equilibrium_gap(20.0), 20.0);
+        for i in 0..n {
+            let al = if (50..70).contains(&i) {
+                -1.5
+            } else if (70..90).contains(&i) {
+                1.0
+            } else {
+                0.0
+            };
+            let af = m.accel(vf, vf - vl, xl - xf);
+            s.frame.push(i as i64);
+            s.t_s.push(i as f64 * dt);
+            s.v_foll.push(vf);
+            s.a_foll.push(af);
+            s.v_lead.push(vl);
+            s.a_lead.push(Some(al));
+            s.dv.push(vf - vl);
+            s.gap.push(xl - xf);
+            s.lane.push(None);
+            let (v1, d) = ballistic_step(vf, af, dt);
+            vf = v1;
+            xf += d;
+            let (v1, d) = ballistic_step(vl, al, dt);
+            vl = v1;
+            xl += d;
+        }
+        Pair {
+            pair_id: "test:idm".into(),
+            source: "test".into(),
+            recording: "r".into(),
+            follower_id: None,
+            leader_id: None,
+            len_foll: None,
+            len_lead: None,
+            samples: s,
+        }
+    }
+
+    fn toy_scorer() -> (Scorer, WindowSpec) {
+        // A one-component joint Gaussian over the 23 dimensions with the leader block
+        // correlated with the future: a fixed, valid model for the loop.
+        let spec = WindowSpec::default();
+        let d = spec.dim();
+        let mut cov = vec![0.0; d * d];
+        for i in 0..d {
+            cov[i * d + i] = 1.0;
+        }
+        for f in 20..23 {
+            for l in 5..15 {
+                cov[f * d + l] = 0.05;
+                cov[l * d + f] = 0.05;
+            }
+        }
+        let g = crate::model::Gmm {
+            dim: d,
+            weights: vec![0.5, 0.5],
+            means: vec![vec![0.0; d], vec![0.5; d]],
+            covs: vec![cov.clone(), cov.iter().map(|c| 2.0 * c).collect()],
+        };
+        let b = spec.blocks();
+        let sc = Scorer::new(
+            &g,
+            spec.cond_dim(),
+            b.s_lead,
+            b.a_future,
+            Default::default(),
+        )
+        .unwrap();
+        (sc, spec)
+    }
+
+    #[test]
+    fn the_true_idm_reproduces_the_human_and_switching_between_equals_is_a_no_op() {
+        let m = Idm::new([30.0, 2.0, 1.4, 1.2, 2.0]);
+        let p = idm_pair(&m, 150);
+        let pol = policy(m);
+        let pols = Policies {
+            int: &pol,
+            non: &pol,
+            rand: &pol,
+        };
+        let (scorer, spec) = toy_scorer();
+        let o = SimOptions {
+            runs: 2,
+            seed: 1,
+            i0: 0.01,
+            beta: default_beta(0.01),
+            score: Score::Js,
+            keep_runs: 1,
+        };
+        let r = simulate_pair(&p, &pols, &scorer, &spec, 0.2, &Strategy::ALL, &o).unwrap();
+        assert_eq!(r.stretch, [0, 150]);
+        for (s, runs) in &r.results {
+            assert_eq!(runs.len(), 2);
+            for met in runs {
+                // The human here is the same IDM with the same update: zero error.
+                assert!(met.gap_rmse < 1e-9, "{s:?} {}", met.gap_rmse);
+                assert!(met.speed_rmse < 1e-9);
+                assert_eq!(met.collision, 0.0);
+            }
+        }
+        // ψ follows its definition, the intensity is a valid JS.
+        for (s, tr) in &r.traces {
+            for i in 5..149 {
+                assert!(tr.intensity[i] >= 0.0 && tr.intensity[i] <= std::f64::consts::LN_2);
+                let want = match s {
+                    Strategy::Int => 1.0,
+                    Strategy::Non | Strategy::Rand => 0.0,
+                    Strategy::Hard => f64::from(u8::from(tr.intensity[i] > o.i0)),
+                    Strategy::Soft => sigmoid((tr.intensity[i] - o.i0) / o.beta),
+                };
+                assert!((tr.psi[i] - want).abs() < 1e-12);
+            }
+        }
+        assert!(r.human_jerk_rms > 0.0);
+    }
+
+    #[test]
+    fn a_timid_policy_keeps_larger_gaps_and_metrics_are_as_defined() {
+        let m = Idm::new([30.0, 2.0, 1.0, 1.2, 2.0]);
+        let p = idm_pair(&m, 120);
+        let timid = policy(Idm::new([30.0, 4.0, 2.0, 1.2, 2.0]));
+        let bold = policy(Idm::new([30.0, 0.5, 0.4, 1.2, 2.0]));
+        let pols = Policies {
+            int: &timid,
+            non: &bold,
+            rand: &bold,
+        };
+        let (scorer, spec) = toy_scorer();
+        let o = SimOptions {
+            runs: 1,
+            seed: 0,
+            i0: 0.0,
+            beta: 1.0,
+            score: Score::W2,
+            keep_runs: 1,
+        };
+        let r = simulate_pair(&p, &pols, &scorer, &spec, 0.2, &Strategy::ALL, &o).unwrap();
+        let get = |s: Strategy| r.results.iter().find(|x| x.0 == s).unwrap().1[0];
+        let tr = |s: Strategy| &r.traces.iter().find(|x| x.0 == s).unwrap().1;
+        let (int, non) = (get(Strategy::Int), get(Strategy::Non));
+        // The timid follower falls back: larger gaps, never closer than the human.
+        assert!(int.safety_rmse < 1e-9 && int.gap_rmse > 1.0);
+        assert!(non.safety_rmse > 1.0);
+        // Recompute the metrics of π_non from its trace by hand.
+        let t = tr(Strategy::Non);
+        let sim: Vec<usize> = (6..120).collect();
+        let rmse = (sim
+            .iter()
+            .map(|&i| (t.gap[i] - p.samples.gap[i]).powi(2))
+            .sum::<f64>()
+            / sim.len() as f64)
+            .sqrt();
+        assert!((rmse - non.gap_rmse).abs() < 1e-12);
+        assert_eq!(int.time_psi, 114.0 * 0.2);
+        assert_eq!(non.time_psi, 0.0);
+        // The warm-up is the human's.
+        assert_eq!(&t.gap[..6], &p.samples.gap[..6]);
+        // w2 is non-negative; with I0 = 0 hard switching is π_int wherever I > 0.
+        let th = tr(Strategy::Hard);
+        assert!(th.intensity[5..119].iter().all(|&i| i >= 0.0));
+    }
+
+    #[test]
+    fn stretches_and_jerk() {
+        let t = [0.0, 0.2, 0.4, 1.0, 1.2, 1.4, 1.6, 3.0];
+        assert_eq!(longest_stretch(&t, 0.2), [3, 7]);
+        assert_eq!(longest_stretch(&[], 0.2), [0, 0]);
+        assert!((rms_jerk(&[0.0, 0.2, 0.0], 0.2) - 1.0).abs() < 1e-12);
+        assert_eq!(
+            Strategy::parse_list("soft, int,int").unwrap(),
+            vec![Strategy::Int, Strategy::Soft]
+        );
+        assert!(Strategy::parse_list("int,foo").is_err());
+    }
+}
