@@ -8,6 +8,8 @@ mod inspect;
 mod pairs;
 mod scan;
 mod score;
+mod simulate;
+mod study;
 mod synth;
 
 use std::io::IsTerminal;
@@ -48,6 +50,11 @@ enum Command {
     Convert(convert::Args),
     /// Calibrate an IDM policy on a subset dataset (Bayesian, NUTS).
     Calibrate(calibrate::Args),
+    /// Simulate calibrated policies in closed loop, with online interaction-aware switching.
+    Simulate(simulate::Args),
+    /// The study end to end: fit, hold out test pairs, sample, calibrate π_int/π_non/π_rand,
+    /// simulate with switching, write Table I.
+    Study(study::Args),
 }
 
 /// A progress bar over `len` items, hidden with `--quiet` or when stderr is not a terminal.
@@ -105,7 +112,7 @@ impl cf_scan::scan::Progress for Bars {
     }
 }
 
-const SUBCOMMANDS: [&str; 10] = [
+const SUBCOMMANDS: [&str; 12] = [
     "scan",
     "demo",
     "synth",
@@ -115,6 +122,8 @@ const SUBCOMMANDS: [&str; 10] = [
     "inspect",
     "convert",
     "calibrate",
+    "simulate",
+    "study",
     "help",
 ];
 
@@ -144,6 +153,8 @@ pub fn run() -> ExitCode {
         Command::Inspect(a) => inspect::run(a),
         Command::Convert(a) => convert::run(a, cli.quiet),
         Command::Calibrate(a) => calibrate::run(a, cli.quiet),
+        Command::Simulate(a) => simulate::run(a, cli.quiet),
+        Command::Study(a) => study::run(a, cli.quiet),
         Command::Fit(a) => fit::run(a, cli.quiet),
         Command::Score(a) => score::run(a, cli.quiet),
     };

@@ -272,6 +272,10 @@ pub fn mean_sd(vals: &[f64]) -> (f64, f64) {
     if vals.is_empty() {
         return (f64::NAN, f64::NAN);
     }
+    if vals.iter().all(|v| *v == vals[0]) {
+        // Exactly: no rounding residue in the mean or a spurious 1e-16 sd.
+        return (vals[0], 0.0);
+    }
     let mean = vals.iter().sum::<f64>() / n;
     let sd = if vals.len() > 1 {
         (vals.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()

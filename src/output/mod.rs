@@ -5,8 +5,12 @@ pub mod fleet_mcap;
 mod parquet_io;
 pub mod plot;
 pub mod review;
+pub mod sim_review;
+mod staging;
+pub mod table;
 
 pub use atomic::AtomicFile;
 pub use parquet_io::{
     BatchWriter, FrameWriter, frame_groups, read_batches, read_frame_group, read_frames,
 };
+pub use staging::Staging;

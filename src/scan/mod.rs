@@ -27,7 +27,9 @@ use crate::intensity::{JsMethod, Scorer, Scratch, Which};
 use crate::model::{FitOptions, GmrModel, PairReservoir, Trial, train};
 use crate::output::plot::{HistogramPlot, Marker, write_histogram_png};
 use crate::output::review::{Marks, ReviewHistogram, ReviewPair, ReviewWriter};
-use crate::output::{AtomicFile, BatchWriter, FrameWriter, frame_groups, read_frame_group};
+use crate::output::{
+    AtomicFile, BatchWriter, FrameWriter, Staging, frame_groups, read_frame_group,
+};
 use crate::pairs::ExtractionSummary;
 use crate::sample::{
     Kind, Per, Selection, SubsetRows, SubsetSpec, group_seed, select, subset_schema,
@@ -1030,95 +1032,6 @@ pub fn summary_text(s: &Value) -> String {
         }
     }
     t
-}
-
-/// The output directory being written: a sibling staging directory renamed into place when the
-/// directory did not exist, or a staging directory inside it whose entries are moved in at the
-/// end. Dropped without commit, it removes everything it wrote.
-struct Staging {
-    out: PathBuf,
-    dir: PathBuf,
-    /// The output directory did not exist: rename the staging directory itself.
-    whole: bool,
-    committed: bool,
-}
-
-impl Staging {
-    fn new(out: &Path, force: bool) -> Result<Staging> {
-        let pid = std::process::id();
-        if out.exists() {
-            if !out.is_dir() {
-                return Err(Error::Usage(format!(
-                    "{}: exists and is not a directory",
-                    out.display()
-                )));
-            }
-            let non_empty = std::fs::read_dir(out)
-                .map_err(|e| Error::io(out, e))?
-                .next()
-                .is_some();
-            if non_empty && !force {
-                return Err(Error::Usage(format!(
-                    "{}: directory is not empty (use --force to replace cf-scan's outputs there)",
-                    out.display()
-                )));
-            }
-            let dir = out.join(format!(".cf-scan-partial-{pid}"));
-            std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-            Ok(Staging {
-                out: out.to_path_buf(),
-                dir,
-                whole: false,
-                committed: false,
-            })
-        } else {
-            let name = out
-                .file_name()
-                .ok_or_else(|| Error::Usage(format!("{}: not a directory path", out.display())))?
-                .to_string_lossy()
-                .to_string();
-            let parent = out.parent().filter(|p| !p.as_os_str().is_empty());
-            if let Some(parent) = parent {
-                std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
-            }
-            let dir = out.with_file_name(format!(".{name}.cf-scan-partial-{pid}"));
-            std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-            Ok(Staging {
-                out: out.to_path_buf(),
-                dir,
-                whole: true,
-                committed: false,
-            })
-        }
-    }
-
-    fn commit(mut self) -> Result<()> {
-        if self.whole {
-            std::fs::rename(&self.dir, &self.out).map_err(|e| Error::io(&self.out, e))?;
-        } else {
-            // Earlier subsets may have other fractions: replace the whole folder.
-            let subsets = self.out.join("subsets");
-            if subsets.is_dir() {
-                std::fs::remove_dir_all(&subsets).map_err(|e| Error::io(&subsets, e))?;
-            }
-            for e in std::fs::read_dir(&self.dir).map_err(|e| Error::io(&self.dir, e))? {
-                let e = e.map_err(|e| Error::io(&self.dir, e))?;
-                let to = self.out.join(e.file_name());
-                std::fs::rename(e.path(), &to).map_err(|er| Error::io(&to, er))?;
-            }
-            std::fs::remove_dir(&self.dir).map_err(|e| Error::io(&self.dir, e))?;
-        }
-        self.committed = true;
-        Ok(())
-    }
-}
-
-impl Drop for Staging {
-    fn drop(&mut self) {
-        if !self.committed {
-            let _ = std::fs::remove_dir_all(&self.dir);
-        }
-    }
 }
 
 #[cfg(test)]
