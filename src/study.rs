@@ -21,7 +21,7 @@ use crate::features::WindowSpec;
 use crate::ingest::{IngestOptions, read_input, resolve};
 use crate::intensity::table::{PairScores, score_pair, scores_batch, scores_schema};
 use crate::intensity::{JsMethod, Scorer, Scratch, Which};
-use crate::model::{FitOptions, train as train_model};
+use crate::model::{FitOptions, GmrModel, train as train_model};
 use crate::output::review::path_safe;
 use crate::output::sim_review::SimReviewWriter;
 use crate::output::table::{markdown, summary_text, wins, write_csv};
@@ -272,6 +272,9 @@ pub fn study(
     progress.finish();
     let fit_s = t.elapsed().as_secs_f64();
     model.write(&dir.join("model.json"))?;
+    // Score with the model as written (JSON), so that `cf-scan score`/`simulate --model` on
+    // the study's files give the same numbers.
+    let model = GmrModel::read(&dir.join("model.json"))?;
     let gmm = model
         .gmm()
         .map_err(|e| Error::input(dir.join("model.json"), e))?;
@@ -387,7 +390,11 @@ pub fn study(
                     "divergences": cal.divergences,
                 }),
             );
-            pol.push(Policy::from_calibration(&cal, &source, sampling));
+            // Simulate what the policy file holds, so that `cf-scan simulate --policy-dir`
+            // on the study's files reproduces its table exactly.
+            let mut read = Policy::read(&path)?;
+            read.source = source;
+            pol.push(read);
             progress.inc(1);
         }
         cal_summary.push(serde_json::json!({"pair_id": p.pair_id, "policies": per_pair}));

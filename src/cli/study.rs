@@ -37,7 +37,10 @@ pub struct Args {
     /// NUTS kept draws per chain.
     #[arg(long, default_value_t = 1000)]
     draws: u64,
-    #[arg(long, default_value_t = 0.9)]
+    /// NUTS target acceptance. Higher than `calibrate`'s 0.9: per-pair posteriors from a few
+    /// rows (3 % of a 50 s pair is 8) have funnel-shaped tails in σ where 0.9 diverges on
+    /// most pairs; 0.99 removes nearly all divergences at about twice the cost.
+    #[arg(long, default_value_t = 0.99)]
     target_accept: f64,
     /// Prior sd of log θ (all five IDM parameters).
     #[arg(long, default_value_t = 1.0)]

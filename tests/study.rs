@@ -1,0 +1,325 @@
+//! `cf-scan study` and `cf-scan simulate` end to end on synthetic data.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use common::{cf_scan, listing, synth_dir};
+
+/// Reads `table.csv`: (pair_id, policy, metric) -> (mean, sd, runs).
+fn read_table(path: &Path) -> BTreeMap<(String, String, String), (f64, f64, usize)> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("pair_id,policy,metric,mean,sd,runs"));
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            assert_eq!(f.len(), 6, "{l}");
+            (
+                (f[0].into(), f[1].into(), f[2].into()),
+                (
+                    f[3].parse().unwrap(),
+                    f[4].parse().unwrap(),
+                    f[5].parse().unwrap(),
+                ),
+            )
+        })
+        .collect()
+}
+
+fn run_ok(args: &[&str]) -> String {
+    let o = cf_scan(args);
+    assert!(
+        o.status.success(),
+        "{args:?}\n{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).to_string()
+}
+
+#[test]
+fn study_writes_table_i_and_simulate_reproduces_it_from_the_policy_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = synth_dir(tmp.path(), 3.0, 5);
+    let out = tmp.path().join("study");
+    let s = out.to_str().unwrap();
+    let args = [
+        "study",
+        data.to_str().unwrap(),
+        "--out",
+        s,
+        "--components",
+        "3",
+        "--n-init",
+        "1",
+        "--runs",
+        "4",
+        "--tune",
+        "200",
+        "--draws",
+        "200",
+        "--chains",
+        "2",
+        "--test-pairs",
+        "3",
+        "--train-pairs",
+        "40",
+        "--quiet",
+    ];
+    let text = run_ok(&args);
+    assert!(text.contains("to test"), "{text}");
+    for f in [
+        "model.json",
+        "policies",
+        "scores.parquet",
+        "simulation.json",
+        "simulation.rrd",
+        "split.csv",
+        "subsets",
+        "table.csv",
+        "table.md",
+    ] {
+        assert!(listing(&out).contains(&f.to_string()), "{f} missing");
+    }
+    // The split: 3 test pairs, 40 training pairs, disjoint.
+    let split = std::fs::read_to_string(out.join("split.csv")).unwrap();
+    let role = |r: &str| -> Vec<String> {
+        split
+            .lines()
+            .skip(1)
+            .filter(|l| l.split(',').nth(1) == Some(r))
+            .map(|l| l.split(',').next().unwrap().to_string())
+            .collect()
+    };
+    let (test, train) = (role("test"), role("train"));
+    assert_eq!((test.len(), train.len()), (3, 40));
+    assert!(test.iter().all(|t| !train.contains(t)));
+    let model: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("model.json")).unwrap()).unwrap();
+    let trained: Vec<&str> = model["provenance"]["training_pairs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert_eq!(trained.len(), 40);
+    assert!(test.iter().all(|t| !trained.contains(&t.as_str())));
+
+    // Table I in long form: every pair × policy × metric, `runs` runs each.
+    let table = read_table(&out.join("table.csv"));
+    for t in &test {
+        for p in ["int", "non", "rand", "hard", "soft"] {
+            for m in [
+                "gap_rmse",
+                "safety_rmse",
+                "speed_rmse",
+                "collision",
+                "min_gap",
+                "time_psi",
+                "jerk_rms",
+            ] {
+                let (mean, sd, runs) = table[&(t.clone(), p.to_string(), m.to_string())];
+                assert_eq!(runs, 4);
+                assert!(mean.is_finite() && sd >= 0.0, "{t} {p} {m}");
+            }
+            let g = table[&(t.clone(), p.to_string(), "gap_rmse".to_string())].0;
+            let safe = table[&(t.clone(), p.to_string(), "safety_rmse".to_string())].0;
+            assert!(safe <= g + 1e-12, "safety RMSE is part of the gap RMSE");
+        }
+        // ψ is 1 for π_int all along and 0 for π_non.
+        let int = table[&(t.clone(), "int".into(), "time_psi".into())];
+        let non = table[&(t.clone(), "non".into(), "time_psi".into())];
+        assert!(int.0 > 0.0 && int.1 == 0.0 && non.0 == 0.0);
+    }
+    // Each test pair's subsets: 3 % / 3 % / 6 % of its eligible frames.
+    let md = std::fs::read_to_string(out.join("table.md")).unwrap();
+    assert!(md.contains("## RMSE of the gap [m]") && md.contains("**"));
+    assert!(md.contains("| π_soft |") && md.contains("Posterior medians"));
+    for t in &test {
+        let safe: String = t
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
+        for k in ["int", "non", "rand"] {
+            let p = out.join("policies").join(&safe).join(format!("{k}.json"));
+            let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap();
+            assert_eq!(j["format"], "cf-scan/idm-policy");
+            assert_eq!(j["draws"]["v0"].as_array().unwrap().len(), 400);
+            if k == "rand" {
+                assert!(j["sampling"].is_null());
+            } else {
+                assert_eq!(j["sampling"]["score"], "js");
+            }
+        }
+    }
+
+    // The same command gives the same table.
+    let again = tmp.path().join("again");
+    let mut a2 = args.to_vec();
+    a2[3] = again.to_str().unwrap();
+    run_ok(&a2);
+    assert_eq!(
+        std::fs::read(out.join("table.csv")).unwrap(),
+        std::fs::read(again.join("table.csv")).unwrap()
+    );
+
+    // `simulate` from the study's files, the pairs in the study's order: the same table.
+    let sim = tmp.path().join("sim");
+    let mut sa = vec![
+        "simulate",
+        data.to_str().unwrap(),
+        "--model",
+        out.join("model.json").to_str().unwrap().to_string().leak(),
+        "--policy-dir",
+        out.join("policies").to_str().unwrap().to_string().leak(),
+        "--runs",
+        "4",
+        "--out",
+        sim.to_str().unwrap(),
+        "--quiet",
+    ];
+    for t in &test {
+        sa.push("--pair");
+        sa.push(t.as_str());
+    }
+    let text = run_ok(&sa);
+    assert!(text.contains("steps/s"), "{text}");
+    // Bit for bit: the study simulates what its files hold.
+    assert_eq!(
+        std::fs::read_to_string(out.join("table.csv")).unwrap(),
+        std::fs::read_to_string(sim.join("table.csv")).unwrap()
+    );
+    // Switching on w2 with π_int's threshold on js is refused without --i0.
+    let o = cf_scan(&[
+        "simulate",
+        data.to_str().unwrap(),
+        "--model",
+        out.join("model.json").to_str().unwrap(),
+        "--policy-dir",
+        out.join("policies").to_str().unwrap(),
+        "--pair",
+        &test[0],
+        "--switch-by",
+        "w2",
+        "--out",
+        tmp.path().join("w2").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("sampled by js"), "{err}");
+    assert!(!tmp.path().join("w2").exists(), "nothing written on error");
+}
+
+#[test]
+fn small_inputs_are_split_in_proportion_and_bad_inputs_are_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = synth_dir(tmp.path(), 1.5, 9);
+    let out = tmp.path().join("study");
+    let text = run_ok(&[
+        "study",
+        data.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--components",
+        "2",
+        "--n-init",
+        "1",
+        "--runs",
+        "2",
+        "--tune",
+        "100",
+        "--draws",
+        "100",
+        "--chains",
+        "1",
+        "--policies",
+        "rand,soft",
+        "--quiet",
+    ]);
+    // Fewer than 220 pairs: the split keeps 200 : 20 and says so.
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("simulation.json")).unwrap()).unwrap();
+    let st = &j["study"];
+    let n = st["pairs"].as_u64().unwrap();
+    assert!(n < 220);
+    let want = ((n as f64 * 20.0 / 220.0).round() as u64).max(1);
+    assert_eq!(st["test_pairs"].as_u64().unwrap(), want, "{st}");
+    assert_eq!(st["train_pairs"].as_u64().unwrap(), n - want);
+    assert!(text.contains("same proportion"), "{text}");
+    assert!(st["notes"][0].as_str().unwrap().contains("same proportion"));
+    let table = read_table(&out.join("table.csv"));
+    assert!(
+        table
+            .keys()
+            .all(|(_, p, _)| ["rand", "soft", "human"].contains(&p.as_str()))
+    );
+
+    // A missing policy file is named; an unknown pair is named; a corrupt policy is named.
+    let model = out.join("model.json");
+    let o = cf_scan(&[
+        "simulate",
+        data.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "--int",
+        tmp.path().join("nope.json").to_str().unwrap(),
+        "--non",
+        tmp.path().join("nope.json").to_str().unwrap(),
+        "--rand",
+        tmp.path().join("nope.json").to_str().unwrap(),
+        "--out",
+        tmp.path().join("x").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nope.json"));
+    let bad = tmp.path().join("bad.json");
+    std::fs::write(
+        &bad,
+        "{\"format\": \"cf-scan/idm-policy\", \"draws\": {\"v0\": [1]}}",
+    )
+    .unwrap();
+    let o = cf_scan(&[
+        "simulate",
+        data.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "--int",
+        bad.to_str().unwrap(),
+        "--non",
+        bad.to_str().unwrap(),
+        "--rand",
+        bad.to_str().unwrap(),
+        "--i0",
+        "0.1",
+        "--out",
+        tmp.path().join("x").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("bad.json") && err.contains("s0"),
+        "{err}"
+    );
+    let o = cf_scan(&[
+        "simulate",
+        data.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "--policy-dir",
+        out.join("policies").to_str().unwrap(),
+        "--pair",
+        "no-such-pair",
+        "--out",
+        tmp.path().join("x").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("no-such-pair"), "{err}");
+    assert!(!tmp.path().join("x").exists());
+}
