@@ -25,7 +25,7 @@ use crate::model::{FitOptions, GmrModel, train as train_model};
 use crate::output::review::path_safe;
 use crate::output::sim_review::SimReviewWriter;
 use crate::output::table::{markdown, summary_text, wins, write_csv};
-use crate::output::{AtomicFile, BatchWriter, Staging};
+use crate::output::{AtomicFile, BatchWriter, FrameWriter, Staging};
 use crate::pairs::Pair;
 use crate::sample::{Kind, SubsetRows, SubsetSpec, fmt_pct, group_seed, select, subset_schema};
 use crate::scan::Progress;
@@ -297,6 +297,11 @@ pub fn study(
         })
         .collect();
     let score_s = t.elapsed().as_secs_f64();
+    // The test pairs' frames, so that `simulate` and `score` can be run on them alone.
+    let mut fw = FrameWriter::create(dir.join("frames.parquet"))?;
+    let test_pairs: Vec<Pair> = test_idx.iter().map(|&i| pairs[i].clone()).collect();
+    fw.write(&test_pairs)?;
+    fw.finish()?;
     let mut sw = BatchWriter::create(dir.join("scores.parquet"), scores_schema(false))?;
     sw.write(&scores_batch(&scored, o.spec.cond_dim(), false))?;
     sw.finish()?;

@@ -71,6 +71,7 @@ fn study_writes_table_i_and_simulate_reproduces_it_from_the_policy_files() {
     let text = run_ok(&args);
     assert!(text.contains("to test"), "{text}");
     for f in [
+        "frames.parquet",
         "model.json",
         "policies",
         "scores.parquet",
@@ -173,9 +174,10 @@ fn study_writes_table_i_and_simulate_reproduces_it_from_the_policy_files() {
 
     // `simulate` from the study's files, the pairs in the study's order: the same table.
     let sim = tmp.path().join("sim");
+    let frames = out.join("frames.parquet");
     let mut sa = vec![
         "simulate",
-        data.to_str().unwrap(),
+        frames.to_str().unwrap(),
         "--model",
         out.join("model.json").to_str().unwrap().to_string().leak(),
         "--policy-dir",
