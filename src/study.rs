@@ -24,7 +24,7 @@ use crate::intensity::{JsMethod, Scorer, Scratch, Which};
 use crate::model::{FitOptions, GmrModel, train as train_model};
 use crate::output::review::path_safe;
 use crate::output::sim_review::SimReviewWriter;
-use crate::output::table::{markdown, summary_text, wins, write_csv};
+use crate::output::table::{beats, markdown, summary_text, wins, write_csv};
 use crate::output::{AtomicFile, BatchWriter, FrameWriter, Staging};
 use crate::pairs::Pair;
 use crate::sample::{Kind, SubsetRows, SubsetSpec, fmt_pct, group_seed, select, subset_schema};
@@ -66,6 +66,16 @@ pub fn write_simulation(
         rr.add_pair(p, s)?;
     }
     rr.finish(&md)?;
+    let below_rand: serde_json::Map<String, serde_json::Value> = [Strategy::Hard, Strategy::Soft]
+        .iter()
+        .map(|&a| {
+            let (w, n) = beats(sims, a, Strategy::Rand);
+            (
+                a.name().to_string(),
+                serde_json::json!({"pairs": w, "of": n}),
+            )
+        })
+        .collect();
     let mut summary = serde_json::json!({
         "format": "cf-scan/simulation",
         "version": 1,
@@ -79,6 +89,7 @@ pub fn write_simulation(
             "beta": s.beta,
             "human_jerk_rms": s.human_jerk_rms,
         })).collect::<Vec<_>>(),
+        "gap_rmse_below_rand": below_rand,
         "best_on": METRICS.iter().filter(|m| m.lower_is_better.is_some()).map(|m| {
             (m.name.to_string(), serde_json::json!(wins(sims, m).into_iter()
                 .map(|(s, n)| (s.name().to_string(), serde_json::json!(n))).collect::<serde_json::Map<_, _>>()))

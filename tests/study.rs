@@ -114,6 +114,7 @@ fn study_writes_table_i_and_simulate_reproduces_it_from_the_policy_files() {
         for p in ["int", "non", "rand", "hard", "soft"] {
             for m in [
                 "gap_rmse",
+                "gap_bias",
                 "safety_rmse",
                 "speed_rmse",
                 "collision",

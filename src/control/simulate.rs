@@ -190,6 +190,8 @@ pub struct Trace {
 pub struct Metrics {
     /// RMSE of the simulated against the human gap, m.
     pub gap_rmse: f64,
+    /// Mean of `gap_sim − gap_human`, m: positive when the policy keeps larger gaps.
+    pub gap_bias: f64,
     /// RMSE of the simulated against the human speed, m/s.
     pub speed_rmse: f64,
     /// sqrt(mean(max(0, gap_human − gap_sim)²)): how much closer than the human, m.
@@ -214,7 +216,7 @@ pub struct MetricInfo {
 }
 
 /// The metrics in the order of the table.
-pub const METRICS: [MetricInfo; 7] = [
+pub const METRICS: [MetricInfo; 8] = [
     MetricInfo {
         name: "gap_rmse",
         heading: "RMSE of the gap",
@@ -228,6 +230,13 @@ pub const METRICS: [MetricInfo; 7] = [
         unit: "m",
         lower_is_better: Some(true),
         get: |m| m.safety_rmse,
+    },
+    MetricInfo {
+        name: "gap_bias",
+        heading: "Mean gap difference, simulated − human",
+        unit: "m",
+        lower_is_better: None,
+        get: |m| m.gap_bias,
     },
     MetricInfo {
         name: "speed_rmse",
@@ -474,11 +483,13 @@ impl RunCtx<'_> {
         let sim = h + 1..n;
         let m = sim.len() as f64;
         let mut se_gap = 0.0;
+        let mut bias = 0.0;
         let mut se_v = 0.0;
         let mut se_safe = 0.0;
         let mut min_gap = f64::INFINITY;
         for i in sim {
             se_gap += (tr.gap[i] - st.gap_h[i]).powi(2);
+            bias += tr.gap[i] - st.gap_h[i];
             se_v += (tr.v[i] - st.v_h[i]).powi(2);
             se_safe += (st.gap_h[i] - tr.gap[i]).max(0.0).powi(2);
             min_gap = min_gap.min(tr.gap[i]);
@@ -488,6 +499,7 @@ impl RunCtx<'_> {
         let jerk = rms_jerk(&tr.a[h..n - 1], self.dt);
         Metrics {
             gap_rmse: (se_gap / m).sqrt(),
+            gap_bias: bias / m,
             speed_rmse: (se_v / m).sqrt(),
             safety_rmse: (se_safe / m).sqrt(),
             collision: if min_gap <= 0.0 { 1.0 } else { 0.0 },

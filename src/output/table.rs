@@ -169,6 +169,20 @@ pub fn markdown(sims: &[PairSimulation], title: &str) -> String {
     out
 }
 
+/// Pairs where policy `a` has a lower mean gap RMSE than `b`, and pairs where both ran.
+pub fn beats(sims: &[PairSimulation], a: Strategy, b: Strategy) -> (usize, usize) {
+    let m = &METRICS[0];
+    let mut both = 0;
+    let mut wins = 0;
+    for p in sims {
+        if let (Some(x), Some(y)) = (cell(p, a, m), cell(p, b, m)) {
+            both += 1;
+            wins += usize::from(x.mean < y.mean);
+        }
+    }
+    (wins, both)
+}
+
 /// Writes the Markdown table atomically.
 pub fn write_markdown(path: &Path, sims: &[PairSimulation], title: &str) -> Result<()> {
     let (file, mut h) = AtomicFile::create(path)?;
@@ -253,6 +267,35 @@ pub fn summary_text(sims: &[PairSimulation], strategies: &[Strategy]) -> String 
             avg(safe),
             100.0 * avg(coll),
             w.iter().find(|x| x.0 == s).map_or(0, |x| x.1),
+            sims.len()
+        );
+    }
+    // The study's claims, checked pair by pair.
+    for a in [Strategy::Hard, Strategy::Soft] {
+        if strategies.contains(&a) && strategies.contains(&Strategy::Rand) {
+            let (w, n) = beats(sims, a, Strategy::Rand);
+            let _ = writeln!(
+                out,
+                "{} has a lower gap RMSE than π_rand on {w} of {n} pairs",
+                a.label()
+            );
+        }
+    }
+    if strategies.contains(&Strategy::Int) && strategies.contains(&Strategy::Non) {
+        let bias = METRICS
+            .iter()
+            .find(|m| m.name == "gap_bias")
+            .expect("listed");
+        let larger = sims
+            .iter()
+            .filter(|p| {
+                matches!((cell(p, Strategy::Int, bias), cell(p, Strategy::Non, bias)),
+                    (Some(i), Some(n)) if i.mean > n.mean)
+            })
+            .count();
+        let _ = writeln!(
+            out,
+            "π_int keeps larger gaps than π_non (mean gap difference to the human) on {larger} of {} pairs",
             sims.len()
         );
     }
