@@ -86,7 +86,7 @@ fn single_components_give_closed_form_bures() {
 #[test]
 fn one_dimensional_case_by_hand() {
     // f = N(0, 1), g = N(1, 2²): JS by a fine trapezoid rule against 20-node quadrature, and
-    // the 3-node default within its accuracy bound; W2 = sqrt(1 + (2 − 1)²).
+    // the default within its accuracy bound; W2 = sqrt(1 + (2 − 1)²).
     let pdf = |x: f64, m: f64, s: f64| {
         (-(x - m).powi(2) / (2.0 * s * s)).exp() / (s * (2.0 * std::f64::consts::PI).sqrt())
     };
@@ -261,7 +261,7 @@ fn independent_leader_gives_zero_intensity() {
 #[ignore = "open item of issue 3: JS accuracy bound not met on synthetic-traffic models"]
 fn quadrature_accuracy_on_a_fitted_model() {
     // A model fitted to synthetic highD traffic, frames from the same traffic: the default
-    // (3 nodes) against 12 nodes, on every frame.
+    // (4 nodes, adaptive) against 12 nodes, on every frame.
     let tmp = tempfile::tempdir().unwrap();
     let opts = cf_scan::synth::SynthOptions {
         recordings: 1,

@@ -27,7 +27,7 @@ pub struct JsArgs {
     #[arg(long, value_enum, default_value_t = JsArg::Quad)]
     js: JsArg,
     /// Quadrature nodes per dimension per component (refined per frame unless --no-refine).
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 4)]
     js_nodes: usize,
     /// Quadrature without the per-frame accuracy check and refinement.
     #[arg(long)]

@@ -134,11 +134,12 @@ impl Conditional {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum JsMethod {
     /// Deterministic tensor Gauss–Hermite quadrature with `nodes` points per dimension per
-    /// component (default 3: 27 points per component in 3-D). With `adaptive`, the same nodes
+    /// component (default 4: 64 points per component in 3-D; 3 nodes alone exceed the accuracy
+    /// bound on about 1 % of real highD frames, 4 nodes do not). With `adaptive`, the same nodes
     /// also give the Hershey–Olsen form ½E_f[log f/m] + ½E_g[log g/m], which equals the bounded
     /// form ln 2 − E_m[H] exactly but reacts differently to an under-resolved integrand: where
     /// the two disagree by more than a quarter of the accuracy bound max(0.002, 2 %), the frame
-    /// is recomputed with more nodes (5, 8, 12) until they agree.
+    /// is recomputed with more nodes (nodes + 2, + 5, + 9: 6, 9, 13) until they agree.
     Quadrature { nodes: usize, adaptive: bool },
     /// Monte Carlo as in the study (Hershey & Olsen): `samples` draws from each of f and g,
     /// seeded per frame.
@@ -152,7 +153,7 @@ pub enum JsMethod {
 impl Default for JsMethod {
     fn default() -> Self {
         JsMethod::Quadrature {
-            nodes: 3,
+            nodes: 4,
             adaptive: true,
         }
     }
@@ -218,6 +219,8 @@ pub struct MixtureScorer {
     levels: Vec<Quad>,
     /// Bures terms between f's and g's components, K×K.
     bures: Vec<f64>,
+    /// The CPU has AVX2: the quadrature runs its 4-lane build.
+    avx2: bool,
 }
 
 impl Scorer {
@@ -307,6 +310,7 @@ impl MixtureScorer {
             lognorm: Vec::new(),
             levels: Vec::new(),
             bures: vec![0.0; k * k],
+            avx2: cpu_has_avx2(),
         };
         let covs: Vec<nalgebra::DMatrix<f64>> = cov_f
             .iter()
@@ -475,6 +479,24 @@ impl MixtureScorer {
     /// Returns the bounded estimate (clamped to [0, ln 2]) and the Hershey–Olsen estimate at the
     /// same nodes (unclamped; −∞ where a density underflows).
     fn js_quadrature(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: the CPU has AVX2 (checked in `new`).
+            return unsafe { self.js_quadrature_avx2(quad, sc) };
+        }
+        self.js_quadrature_body(quad, sc)
+    }
+
+    /// The same code compiled for 4-lane vectors. No fused multiply-adds are used (Rust does
+    /// not contract), so the results equal the baseline path's bit for bit.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn js_quadrature_avx2(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
+        self.js_quadrature_body(quad, sc)
+    }
+
+    #[inline(always)]
+    fn js_quadrature_body(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
         let (k, dy, nq) = (self.k, self.dy, quad.nq);
         let n2 = 2 * k;
         sc.terms.resize(n2 * nq, 0.0);
@@ -483,7 +505,13 @@ impl MixtureScorer {
         let mut b = [0.0f64; 4];
         for c in 0..n2 {
             let wc = sc.w[c];
-            if wc < 1e-14 {
+            if wc < SKIP_SOURCE {
+                // A source this light changes the result by at most ½·w·(ln 2)/2 when its
+                // integral E_c[H] ∈ [0, ln 2] is taken as ln 2 / 2 (and E_c[log own/m] as the
+                // rest of ln 2, so the refinement check is not disturbed): at most
+                // 12 · 0.17 · 2e-5 = 4e-5 nats over all sources, 2 % of the accuracy bound.
+                total += 0.5 * wc * 0.5 * std::f64::consts::LN_2;
+                total_ho += 0.5 * wc * 0.5 * std::f64::consts::LN_2;
                 continue;
             }
             // terms[e][j] = log w_e + log N_e(y_cj)
@@ -507,13 +535,24 @@ impl MixtureScorer {
                 let base = (c * n2 + e) * dy * nq;
                 let cz2 = &quad.cz2[(c * n2 + e) * nq..(c * n2 + e + 1) * nq];
                 let off = we.ln() + self.lognorm[e] - 0.5 * bb;
-                for (j, t) in row.iter_mut().enumerate() {
-                    *t = off - 0.5 * cz2[j];
-                }
-                for (tdim, &bt) in b.iter().enumerate().take(dy) {
-                    let cz = &quad.cz[base + tdim * nq..base + (tdim + 1) * nq];
-                    for (t, z) in row.iter_mut().zip(cz) {
-                        *t -= bt * z;
+                if dy == 3 {
+                    // The study's future (3 samples): one fused pass.
+                    let cz = &quad.cz[base..base + 3 * nq];
+                    let (z0, rest) = cz.split_at(nq);
+                    let (z1, z2) = rest.split_at(nq);
+                    for ((((t, q2), a0), a1), a2) in row.iter_mut().zip(cz2).zip(z0).zip(z1).zip(z2)
+                    {
+                        *t = off - 0.5 * q2 - b[0] * a0 - b[1] * a1 - b[2] * a2;
+                    }
+                } else {
+                    for (j, t) in row.iter_mut().enumerate() {
+                        *t = off - 0.5 * cz2[j];
+                    }
+                    for (tdim, &bt) in b.iter().enumerate().take(dy) {
+                        let cz = &quad.cz[base + tdim * nq..base + (tdim + 1) * nq];
+                        for (t, z) in row.iter_mut().zip(cz) {
+                            *t -= bt * z;
+                        }
                     }
                 }
             }
@@ -526,15 +565,18 @@ impl MixtureScorer {
             sc.lg.resize(nq, 0.0);
             lse_rows(&sc.terms, nq, 0, k, &mut sc.lf, &mut sc.acc);
             lse_rows(&sc.terms, nq, k, n2, &mut sc.lg, &mut sc.acc);
-            let mut acc = 0.0;
-            let mut acc_ho = 0.0;
-            for j in 0..nq {
-                let d = sc.lf[j] - sc.lg[j];
-                let (h, sp_pos, sp_neg) = entropy_and_softplus(d);
-                acc += quad.qw[j] * h;
-                // log(own / m) = ln 2 − softplus(other − own)
-                let sp = if c < k { sp_neg } else { sp_pos };
-                acc_ho += quad.qw[j] * (std::f64::consts::LN_2 - sp);
+            let (mut acc, mut acc_ho) = node_sums(&sc.lf[..nq], &sc.lg[..nq], &quad.qw, c < k);
+            if !(acc.is_finite() && acc_ho.is_finite()) {
+                // Both densities underflowed at some node: the scalar path, which flags it.
+                (acc, acc_ho) = (0.0, 0.0);
+                for j in 0..nq {
+                    let d = sc.lf[j] - sc.lg[j];
+                    let (h, sp_pos, sp_neg) = entropy_and_softplus(d);
+                    acc += quad.qw[j] * h;
+                    // log(own / m) = ln 2 − softplus(other − own)
+                    let sp = if c < k { sp_neg } else { sp_pos };
+                    acc_ho += quad.qw[j] * (std::f64::consts::LN_2 - sp);
+                }
             }
             total += 0.5 * wc * acc;
             total_ho += 0.5 * wc * acc_ho;
@@ -681,7 +723,8 @@ fn fast_exp(x: f64) -> f64 {
     const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
     const SHIFT: f64 = 6_755_399_441_055_744.0; // 1.5 · 2^52
     let x = x.clamp(-708.0, 0.0);
-    let kf = (x * LOG2E + SHIFT) - SHIFT;
+    let t = x * LOG2E + SHIFT;
+    let kf = t - SHIFT;
     let r = (x - kf * LN2_HI) - kf * LN2_LO;
     // Taylor coefficients 1/n!, n = 10..1, by Horner.
     let mut p = 1.0 / 3_628_800.0;
@@ -699,12 +742,73 @@ fn fast_exp(x: f64) -> f64 {
     ] {
         p = p * r + c;
     }
-    let bits = (((kf as i64) + 1023) as u64) << 52;
-    p * f64::from_bits(bits)
+    // k = round(x·log2 e) sits in the low bits of t (two's complement offset from SHIFT); no
+    // float-to-int conversion, which has no packed form before AVX-512 and kept the loop
+    // scalar.
+    let k = t.to_bits().wrapping_sub(SHIFT.to_bits());
+    p * f64::from_bits(k.wrapping_add(1023) << 52)
+}
+
+/// Sources (components of f or g) lighter than this are not integrated (see
+/// `js_quadrature_body`).
+const SKIP_SOURCE: f64 = 2e-5;
+
+#[cfg(target_arch = "x86_64")]
+fn cpu_has_avx2() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && std::env::var_os("CF_SCAN_NO_AVX2").is_none()
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn cpu_has_avx2() -> bool {
+    false
+}
+
+/// ln(x) for finite x > 0 (used on sums of exponentials in [1, 2K] and on 1 + e, e in
+/// (0, 1]), absolute error below 1e-15 there, written so that loops over it vectorise: the
+/// exponent from the bits, the mantissa scaled into [√½, √2), and ln m = 2 atanh(s),
+/// s = (m − 1)/(m + 1), |s| ≤ 0.172, by its odd series to s²¹. glibc's `ln` is a call that
+/// stops the node loops from vectorising and was a quarter of the quadrature's time.
+#[inline(always)]
+fn fast_ln(x: f64) -> f64 {
+    let bits = x.to_bits();
+    // The biased exponent as a float by the 2^52 trick (no int-to-float conversion).
+    let mut e = f64::from_bits(0x4330_0000_0000_0000 | (bits >> 52)) - 4_503_599_627_371_519.0;
+    let mut m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
+    // m in [1, 2): fold into [√½, √2).
+    let big = m > std::f64::consts::SQRT_2;
+    m = if big { m * 0.5 } else { m };
+    e += if big { 1.0 } else { 0.0 };
+    let s = (m - 1.0) / (m + 1.0);
+    let s2 = s * s;
+    let mut p = 1.0 / 21.0;
+    for c in [
+        1.0 / 19.0,
+        1.0 / 17.0,
+        1.0 / 15.0,
+        1.0 / 13.0,
+        1.0 / 11.0,
+        1.0 / 9.0,
+        1.0 / 7.0,
+        1.0 / 5.0,
+        1.0 / 3.0,
+        1.0,
+    ] {
+        p = p * s2 + c;
+    }
+    e * std::f64::consts::LN_2 + 2.0 * s * p
+}
+
+/// ln(1 + e) for e in [0, 1]: the series for e < 1e-4 (where 1 + e would round), else
+/// [`fast_ln`]; branch-free.
+#[inline(always)]
+fn fast_ln1p(e: f64) -> f64 {
+    let series = e * (1.0 - e * (0.5 - e * (1.0 / 3.0)));
+    let direct = fast_ln(1.0 + e);
+    if e < 1e-4 { series } else { direct }
 }
 
 /// out[j] = log Σ_{e in from..to} exp(terms[e][j]), for every node j (−∞ when all are −∞).
-#[inline]
+#[inline(always)]
 fn lse_rows(terms: &[f64], nq: usize, from: usize, to: usize, out: &mut [f64], sum: &mut Vec<f64>) {
     let out = &mut out[..nq];
     out.fill(f64::NEG_INFINITY);
@@ -723,10 +827,56 @@ fn lse_rows(terms: &[f64], nq: usize, from: usize, to: usize, out: &mut [f64], s
         }
     }
     for (o, s) in out.iter_mut().zip(sum.iter()) {
-        if *o != f64::NEG_INFINITY {
-            *o += s.ln();
+        // s >= 1 (the largest term is exp(0)) unless every term is −∞ (then s is NaN and o
+        // stays −∞).
+        let l = fast_ln(s.max(1.0));
+        *o = if *o == f64::NEG_INFINITY { *o } else { *o + l };
+    }
+}
+
+/// Σ_j qw_j H(σ(d_j)) and Σ_j qw_j log(own/m) at the nodes of one source, d = log f − log g,
+/// with `own_is_f` telling which mixture the source belongs to (log(own/m) = ln 2 −
+/// softplus(other − own)). Branch-free so that it vectorises; NaN or ±∞ in the inputs give a
+/// non-finite sum (the caller then takes the scalar path).
+#[inline(always)]
+fn node_sums(lf: &[f64], lg: &[f64], qw: &[f64], own_is_f: bool) -> (f64, f64) {
+    let sign = if own_is_f { -1.0 } else { 1.0 };
+    #[inline(always)]
+    fn node(a: f64, b: f64, sign: f64) -> (f64, f64) {
+        let d = a - b;
+        let ad = d.abs();
+        let e = fast_exp(-ad);
+        let sp_small = fast_ln1p(e); // softplus(−|d|)
+        let q = e / (1.0 + e); // σ(−|d|)
+        let h = q * (ad + sp_small) + (1.0 - q) * sp_small;
+        // softplus(sign·d) = max(sign·d, 0) + softplus(−|d|)
+        let sp = (sign * d).max(0.0) + sp_small;
+        (h, std::f64::consts::LN_2 - sp)
+    }
+    // Four partial sums, so that the reduction vectorises (a fixed order: deterministic).
+    const L: usize = 4;
+    let (mut acc, mut acc_ho) = ([0.0f64; L], [0.0f64; L]);
+    let n = lf.len() / L * L;
+    for ((a, b), w) in lf[..n]
+        .chunks_exact(L)
+        .zip(lg[..n].chunks_exact(L))
+        .zip(qw[..n].chunks_exact(L))
+    {
+        for i in 0..L {
+            let (h, o) = node(a[i], b[i], sign);
+            acc[i] += w[i] * h;
+            acc_ho[i] += w[i] * o;
         }
     }
+    for j in n..lf.len() {
+        let (h, o) = node(lf[j], lg[j], sign);
+        acc[0] += qw[j] * h;
+        acc_ho[0] += qw[j] * o;
+    }
+    (
+        (acc[0] + acc[1]) + (acc[2] + acc[3]),
+        (acc_ho[0] + acc_ho[1]) + (acc_ho[2] + acc_ho[3]),
+    )
 }
 
 /// For d = log f − log g at a node: the binary entropy H(σ(d)) (nats), softplus(d) and
@@ -756,6 +906,98 @@ fn entropy_and_softplus(d: f64) -> (f64, f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fast_ln_is_accurate() {
+        let mut worst = 0.0f64;
+        for i in 0..200_000 {
+            let x = 1.0 + 12.0 * i as f64 / 200_000.0;
+            worst = worst.max((fast_ln(x) - x.ln()).abs());
+        }
+        for x in [1e-300, 1e-5, 0.3, 0.707, 1.415, 1e7, 1e300] {
+            assert!(
+                (fast_ln(x) - x.ln()).abs() < 1e-13 * x.ln().abs().max(1.0),
+                "{x}"
+            );
+        }
+        assert!(worst < 1e-15, "{worst}");
+        let mut worst = 0.0f64;
+        for i in 0..=100_000 {
+            let e = if i < 50_000 {
+                1e-12 * 1e8f64.powf(i as f64 / 50_000.0)
+            } else {
+                (i - 50_000) as f64 / 50_000.0
+            };
+            worst = worst.max((fast_ln1p(e) - e.ln_1p()).abs() / e.max(1e-300));
+        }
+        assert!(worst < 1e-12, "{worst}");
+    }
+
+    #[test]
+    fn node_sums_match_the_scalar_path() {
+        let lf: Vec<f64> = (0..64)
+            .map(|i| -3.0 + 0.37 * i as f64 - 0.004 * (i * i) as f64)
+            .collect();
+        let lg: Vec<f64> = (0..64)
+            .map(|i| -1.0 - 0.21 * i as f64 + 0.02 * ((i * 7) % 5) as f64)
+            .collect();
+        let qw: Vec<f64> = (0..64).map(|i| 1.0 / (64.0 + i as f64)).collect();
+        for own_f in [true, false] {
+            let (a, b) = node_sums(&lf, &lg, &qw, own_f);
+            let (mut ra, mut rb) = (0.0, 0.0);
+            for j in 0..64 {
+                let (h, sp, sn) = entropy_and_softplus(lf[j] - lg[j]);
+                ra += qw[j] * h;
+                rb += qw[j] * (std::f64::consts::LN_2 - if own_f { sn } else { sp });
+            }
+            assert!(
+                (a - ra).abs() < 1e-13 && (b - rb).abs() < 1e-13,
+                "{a} {ra} {b} {rb}"
+            );
+        }
+    }
+
+    #[test]
+    fn vector_and_baseline_builds_agree_bit_for_bit() {
+        // Random 3-D mixtures (K = 4) with fixed covariances; the AVX2 build (where the CPU
+        // has it) against the baseline build of the same code.
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
+        let mut cov = |s: f64| {
+            let a: Vec<f64> = (0..9).map(|_| rng.random::<f64>() - 0.5).collect();
+            let mut c = vec![0.0; 9];
+            for i in 0..3 {
+                for j in 0..3 {
+                    c[i * 3 + j] = (0..3).map(|k| a[i * 3 + k] * a[j * 3 + k]).sum::<f64>()
+                        + if i == j { s } else { 0.0 };
+                }
+            }
+            c
+        };
+        let cf: Vec<Vec<f64>> = (0..4).map(|i| cov(0.05 * (i + 1) as f64)).collect();
+        let cg: Vec<Vec<f64>> = (0..4).map(|i| cov(0.2 / (i + 1) as f64)).collect();
+        let fast = MixtureScorer::new(&cf, &cg, 3, JsMethod::default()).unwrap();
+        let mut base = fast.clone();
+        base.avx2 = false;
+        let mut sc = Scratch::default();
+        let which = Which {
+            js: true,
+            w2: false,
+        };
+        for _ in 0..200 {
+            let w = |rng: &mut Xoshiro256PlusPlus| {
+                let v: Vec<f64> = (0..4).map(|_| rng.random::<f64>().powi(3) + 1e-9).collect();
+                let t: f64 = v.iter().sum();
+                v.into_iter().map(|x| x / t).collect::<Vec<f64>>()
+            };
+            let (wf, wg) = (w(&mut rng), w(&mut rng));
+            let mf: Vec<f64> = (0..12).map(|_| 2.0 * rng.random::<f64>() - 1.0).collect();
+            let mg: Vec<f64> = (0..12).map(|_| 2.0 * rng.random::<f64>() - 1.0).collect();
+            let a = fast.score(&wf, &mf, &wg, &mg, which, 0, &mut sc).js;
+            let b = base.score(&wf, &mf, &wg, &mg, which, 0, &mut sc).js;
+            assert_eq!(a.to_bits(), b.to_bits(), "{a} vs {b}");
+            assert!((0.0..=std::f64::consts::LN_2).contains(&a));
+        }
+    }
 
     #[test]
     fn fast_exp_is_accurate() {
