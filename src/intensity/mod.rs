@@ -711,10 +711,11 @@ fn binary_entropy_logit(d: f64) -> f64 {
     q * (a + sp_neg) + (1.0 - q) * sp_neg
 }
 
-/// exp(x) for x ≤ 0 (inputs above 0 are not needed here), relative error below 1e-11 (its
-/// results are summed and logged, where 1e-11 is far below the estimator's error), written
-/// so that loops over it vectorise: round-to-nearest by the 1.5·2⁵² trick, a degree-10
-/// polynomial on |r| ≤ ln2/2 and the exponent assembled from bits. Inputs below −708 give
+/// exp(x) for x ≤ 0 (inputs above 0 are not needed here), relative error below 3e-10 (its
+/// results are summed and logged into densities whose logs enter the JS through a bounded
+/// integrand: 3e-10 relative is 1e-6 of the accuracy bound), written so that loops over it
+/// vectorise: round-to-nearest by the 1.5·2⁵² trick, the degree-8 Taylor polynomial on
+/// |r| ≤ ln2/2 (truncation (ln2/2)⁹/9! = 2e-10) and the exponent assembled from bits. Inputs below −708 give
 /// ~1e-308 instead of a denormal or 0, which no sum here can tell apart from 0.
 #[inline(always)]
 fn fast_exp(x: f64) -> f64 {
@@ -726,11 +727,9 @@ fn fast_exp(x: f64) -> f64 {
     let t = x * LOG2E + SHIFT;
     let kf = t - SHIFT;
     let r = (x - kf * LN2_HI) - kf * LN2_LO;
-    // Taylor coefficients 1/n!, n = 10..1, by Horner.
-    let mut p = 1.0 / 3_628_800.0;
+    // Taylor coefficients 1/n!, n = 8..1, by Horner.
+    let mut p = 1.0 / 40_320.0;
     for c in [
-        1.0 / 362_880.0,
-        1.0 / 40_320.0,
         1.0 / 5_040.0,
         1.0 / 720.0,
         1.0 / 120.0,
@@ -1007,13 +1006,14 @@ mod tests {
             let (a, b) = (fast_exp(x), x.exp());
             worst = worst.max(((a - b) / b).abs());
         }
-        assert!(worst < 1e-11, "{worst}");
+        assert!(worst < 3e-10, "{worst}");
         assert_eq!(fast_exp(0.0), 1.0);
         assert!(fast_exp(f64::NEG_INFINITY) < 1e-300);
     }
 
     #[test]
     fn entropy_and_softplus_limits() {
+        // Within the 3e-10 relative accuracy of fast_exp.
         let (h, sp, sn) = entropy_and_softplus(0.0);
         assert!((h - std::f64::consts::LN_2).abs() < 1e-15);
         assert!((sp - std::f64::consts::LN_2).abs() < 1e-15 && (sn - sp).abs() < 1e-15);
@@ -1023,18 +1023,18 @@ mod tests {
             let (h, sp, sn) = entropy_and_softplus(d);
             if p < 1.0 {
                 assert!(
-                    (h - h_ref).abs() < 1e-12 * h_ref.max(1e-300) + 1e-300,
+                    (h - h_ref).abs() < 1e-9 * h_ref.max(1e-300) + 1e-300,
                     "{d}: {h} vs {h_ref}"
                 );
             }
-            assert!((sp - (1.0 + d.exp()).ln()).abs() < 1e-12 * sp.max(1.0));
-            assert!((sn - (1.0 + (-d).exp()).ln()).abs() < 1e-12 * sn.max(1.0));
-            assert!((h - binary_entropy_logit(d)).abs() < 1e-12);
+            assert!((sp - (1.0 + d.exp()).ln()).abs() < 1e-9 * sp.max(1.0));
+            assert!((sn - (1.0 + (-d).exp()).ln()).abs() < 1e-9 * sn.max(1.0));
+            assert!((h - binary_entropy_logit(d)).abs() < 1e-9);
         }
         for d in [-40.0, 50.0] {
             assert!(
                 (entropy_and_softplus(d).0 - binary_entropy_logit(d)).abs()
-                    < 1e-12 * binary_entropy_logit(d)
+                    < 1e-9 * binary_entropy_logit(d)
             );
         }
         assert_eq!(entropy_and_softplus(f64::INFINITY).0, 0.0);
