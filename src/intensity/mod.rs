@@ -139,7 +139,9 @@ pub enum JsMethod {
     /// also give the Hershey–Olsen form ½E_f[log f/m] + ½E_g[log g/m], which equals the bounded
     /// form ln 2 − E_m[H] exactly but reacts differently to an under-resolved integrand: where
     /// the two disagree by more than a quarter of the accuracy bound max(0.002, 2 %), the frame
-    /// is recomputed with more nodes (nodes + 2, + 5, + 9: 6, 9, 13) until they agree.
+    /// is recomputed with more nodes (nodes + 2, + 5, + 9: 6, 9, 13) until they agree or two
+    /// successive levels agree to that tolerance. Above js = ln 2 / 2 (nearly disjoint f and g)
+    /// the first level is always checked against the next.
     Quadrature { nodes: usize, adaptive: bool },
     /// Monte Carlo as in the study (Hershey & Olsen): `samples` draws from each of f and g,
     /// seeded per frame.
@@ -408,10 +410,22 @@ impl MixtureScorer {
     fn js_adaptive(&self, sc: &mut Scratch) -> f64 {
         let bound = |j: f64| 0.002f64.max(0.02 * j);
         let mut js = 0.0;
+        let mut prev = f64::NAN;
         for (i, q) in self.levels.iter().enumerate() {
             let (bounded, ho) = self.js_quadrature(q, sc);
             js = bounded;
-            let agree = (bounded - ho).abs() <= 0.25 * bound(bounded);
+            let tol = 0.25 * bound(bounded);
+            let forms_agree = (bounded - ho).abs() <= tol;
+            // Near-disjoint f and g (js near ln 2) put the whole integrand on a thin layer
+            // between them, where both forms can miss alike: there the first level is also
+            // checked against the next (convergence), and so on.
+            let converged = (bounded - prev).abs() <= tol;
+            let agree = if i == 0 && bounded > HIGH_JS {
+                false
+            } else {
+                forms_agree || converged
+            };
+            prev = bounded;
             if agree || i + 1 == self.levels.len() {
                 break;
             }
@@ -747,6 +761,9 @@ fn fast_exp(x: f64) -> f64 {
     let k = t.to_bits().wrapping_sub(SHIFT.to_bits());
     p * f64::from_bits(k.wrapping_add(1023) << 52)
 }
+
+/// Above this JS (nats) the first quadrature level is always checked against the next.
+const HIGH_JS: f64 = std::f64::consts::LN_2 / 2.0;
 
 /// Sources (components of f or g) lighter than this are not integrated (see
 /// `js_quadrature_body`).
