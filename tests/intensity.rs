@@ -253,10 +253,12 @@ fn independent_leader_gives_zero_intensity() {
 
 /// The accuracy bound of issue 3: the default estimator within max(0.002, 2 %) of a
 /// high-order reference on every frame. It holds on the model fitted to the real highD pairs
-/// (0.47 of the bound over 300 frames, tests/py/crosscheck.py) but NOT on models fitted to the
-/// synthetic traffic, whose nearly deterministic accelerations give very narrow, strongly
-/// correlated conditional components (worst 3.5x the bound, and the 16-node reference itself
-/// disagrees with Monte Carlo there). Run with `cargo test --release -- --ignored`.
+/// (0.25 of the bound over 3,656 frames against 16 nodes; 0.15 over 150 frames in
+/// tests/py/crosscheck.py) but NOT on this model fitted to the synthetic traffic, whose nearly
+/// deterministic accelerations give very narrow, strongly correlated conditional components:
+/// 239 of 14,972 frames over the bound, worst 5.9x, most of them with js near ln 2 (nearly
+/// disjoint f and g, where the quadrature levels converge slowly from above). Run with
+/// `cargo test --release -- --ignored`.
 #[test]
 #[ignore = "open item of issue 3: JS accuracy bound not met on synthetic-traffic models"]
 fn quadrature_accuracy_on_a_fitted_model() {
