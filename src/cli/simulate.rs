@@ -38,7 +38,7 @@ pub struct SwitchArgs {
     /// Runs per pair and policy, each with one posterior draw.
     #[arg(long, default_value_t = 20)]
     pub runs: usize,
-    /// Intensity that drives the switching.
+    /// Intensity that drives the switching (in `study` also the one the subsets are sampled by).
     #[arg(long = "switch-by", value_enum, default_value_t = ScoreArg::Js)]
     pub switch_by: ScoreArg,
     /// Switching threshold I0 [unit of the score]; default: the interactive sampling threshold
