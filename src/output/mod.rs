@@ -5,6 +5,7 @@ pub mod fleet_mcap;
 mod parquet_io;
 pub mod plot;
 pub mod review;
+mod rrd;
 pub mod sim_review;
 mod staging;
 pub mod table;

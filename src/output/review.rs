@@ -17,18 +17,19 @@
 //! `recording_time` (s, the source's own clock). A blueprint is sent: one tab of population
 //! figures and one tab per reviewed pair, so the recording opens readable.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use rerun::blueprint::{
-    BarChartView, Blueprint, BlueprintActivation, ContainerLike, Horizontal, Spatial2DView, Tabs,
-    TextDocumentView, TimePanel, TimeSeriesView, Vertical,
+    BarChartView, Blueprint, ContainerLike, Horizontal, Spatial2DView, Tabs, TextDocumentView,
+    TimePanel, TimeSeriesView, Vertical,
 };
-use rerun::{RecordingStream, RecordingStreamBuilder};
 
+use super::rrd::RrdFile;
+
+use crate::Result;
 use crate::histogram::{Bins, Histogram};
 use crate::pairs::Pair;
 use crate::sample::Kind;
-use crate::{Error, Result};
 
 /// The frames of one subset in one reviewed pair.
 #[derive(Debug, Clone)]
@@ -68,16 +69,9 @@ pub struct ReviewHistogram<'a> {
 
 /// Writes `review.rrd` pair by pair; the file appears on [`ReviewWriter::finish`].
 pub struct ReviewWriter {
-    /// Taken (and dropped, which finalises the file) by `finish`.
-    rec: Option<RecordingStream>,
-    tmp: PathBuf,
-    dest: PathBuf,
+    file: RrdFile,
     tabs: Vec<ContainerLike>,
     pairs: usize,
-}
-
-fn err(dest: &Path, e: impl std::fmt::Display) -> Error {
-    Error::output(dest, e.to_string())
 }
 
 /// Makes a pair id usable as one entity-path part.
@@ -105,20 +99,8 @@ fn kind_color(k: Kind, shade: usize) -> [u8; 3] {
 impl ReviewWriter {
     /// Starts the recording for `dest`.
     pub fn create(dest: &Path) -> Result<Self> {
-        let name = dest
-            .file_name()
-            .ok_or_else(|| Error::Usage(format!("{}: not a file path", dest.display())))?
-            .to_string_lossy()
-            .to_string();
-        // The temporary name keeps `.rrd` so that nothing is confused about the format.
-        let tmp = dest.with_file_name(format!(".{name}.partial-{}.rrd", std::process::id()));
-        let rec = RecordingStreamBuilder::new("cf-scan")
-            .save(&tmp)
-            .map_err(|e| Error::output(dest, e.to_string()))?;
         Ok(ReviewWriter {
-            rec: Some(rec),
-            tmp,
-            dest: dest.to_path_buf(),
+            file: RrdFile::create(dest)?,
             tabs: Vec::new(),
             pairs: 0,
         })
@@ -126,11 +108,11 @@ impl ReviewWriter {
 
     /// Logs one pair.
     pub fn add_pair(&mut self, r: &ReviewPair) -> Result<()> {
-        let rec = self.rec.as_ref().expect("not finished");
+        let rec = self.file.rec();
         let s = &r.pair.samples;
         let id = path_safe(&r.pair.pair_id);
         let base = format!("pairs/{id}");
-        let e = |e: rerun::RecordingStreamError| Error::output(&self.dest, e.to_string());
+        let e = |e: rerun::RecordingStreamError| self.file.err(e);
         let line = |path: &str, name: &str, color: [u8; 3]| -> Result<()> {
             rec.log_static(
                 path,
@@ -356,9 +338,9 @@ impl ReviewWriter {
     /// Logs the population histograms and the summary, sends the blueprint and moves the file
     /// into place.
     pub fn finish(mut self, hists: &[ReviewHistogram], summary_md: &str) -> Result<usize> {
-        let rec = self.rec.take().expect("not finished");
+        let rec = self.file.rec();
         rec.log_static("summary", &rerun::TextDocument::from_markdown(summary_md))
-            .map_err(|e| err(&self.dest, e))?;
+            .map_err(|e| self.file.err(e))?;
         let mut views: Vec<ContainerLike> = Vec::new();
         for h in hists {
             let n = h.bins.len();
@@ -377,7 +359,7 @@ impl ReviewWriter {
                     .with_widths(widths)
                     .with_color([70, 110, 160]),
             )
-            .map_err(|e| err(&self.dest, e))?;
+            .map_err(|e| self.file.err(e))?;
             views.push(
                 BarChartView::new(format!("frames per bin of {} [{}]", h.score, h.unit))
                     .with_origin(format!("/{path}").as_str())
@@ -394,28 +376,11 @@ impl ReviewWriter {
         .into();
         let mut tabs = vec![overview];
         tabs.append(&mut self.tabs);
-        Blueprint::new(Tabs::new(tabs))
+        let blueprint = Blueprint::new(Tabs::new(tabs))
             .with_time_panel(TimePanel::new().with_timeline("pair_time"))
-            .with_auto_views(false)
-            .send(&rec, BlueprintActivation::default())
-            .map_err(|e| err(&self.dest, e))?;
-        rec.flush_blocking().map_err(|e| err(&self.dest, e))?;
-        // Dropping the last handle finalises the file (footer and manifest).
-        rec.disconnect();
-        drop(rec);
-        std::fs::rename(&self.tmp, &self.dest).map_err(|e| Error::io(&self.dest, e))?;
-        Ok(self.pairs)
-    }
-}
-
-impl Drop for ReviewWriter {
-    fn drop(&mut self) {
-        // Reached with the file still under its temporary name only when finish was not
-        // called (an error elsewhere): leave nothing behind.
-        if let Some(rec) = self.rec.take() {
-            rec.disconnect();
-            drop(rec);
-            let _ = std::fs::remove_file(&self.tmp);
-        }
+            .with_auto_views(false);
+        let pairs = self.pairs;
+        self.file.finish(blueprint)?;
+        Ok(pairs)
     }
 }

@@ -2,18 +2,18 @@
 //! simulated against human trajectories, with the online intensity I and the switching weight ψ
 //! over time. Layout in `schemas/simulation.md`.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use rerun::blueprint::{
-    Blueprint, BlueprintActivation, ContainerLike, Horizontal, Tabs, TextDocumentView, TimePanel,
-    TimeSeriesView, Vertical,
+    Blueprint, ContainerLike, Horizontal, Tabs, TextDocumentView, TimePanel, TimeSeriesView,
+    Vertical,
 };
-use rerun::{RecordingStream, RecordingStreamBuilder};
 
 use super::review::path_safe;
+use super::rrd::RrdFile;
+use crate::Result;
 use crate::control::simulate::{PairSimulation, Score, Strategy};
 use crate::pairs::Pair;
-use crate::{Error, Result};
 
 fn color(s: Option<Strategy>) -> [u8; 3] {
     match s {
@@ -28,9 +28,7 @@ fn color(s: Option<Strategy>) -> [u8; 3] {
 
 /// Writes `simulation.rrd` pair by pair; the file appears on [`SimReviewWriter::finish`].
 pub struct SimReviewWriter {
-    rec: Option<RecordingStream>,
-    tmp: PathBuf,
-    dest: PathBuf,
+    file: RrdFile,
     tabs: Vec<ContainerLike>,
     score: Score,
 }
@@ -38,19 +36,8 @@ pub struct SimReviewWriter {
 impl SimReviewWriter {
     /// Starts the recording for `dest`; `score` is the switching intensity.
     pub fn create(dest: &Path, score: Score) -> Result<Self> {
-        let name = dest
-            .file_name()
-            .ok_or_else(|| Error::Usage(format!("{}: not a file path", dest.display())))?
-            .to_string_lossy()
-            .to_string();
-        let tmp = dest.with_file_name(format!(".{name}.partial-{}.rrd", std::process::id()));
-        let rec = RecordingStreamBuilder::new("cf-scan")
-            .save(&tmp)
-            .map_err(|e| Error::output(dest, e.to_string()))?;
         Ok(SimReviewWriter {
-            rec: Some(rec),
-            tmp,
-            dest: dest.to_path_buf(),
+            file: RrdFile::create(dest)?,
             tabs: Vec::new(),
             score,
         })
@@ -58,8 +45,8 @@ impl SimReviewWriter {
 
     /// Logs one pair: the human and every kept run of every policy.
     pub fn add_pair(&mut self, pair: &Pair, sim: &PairSimulation) -> Result<()> {
-        let rec = self.rec.as_ref().expect("not finished");
-        let e = |e: rerun::RecordingStreamError| Error::output(&self.dest, e.to_string());
+        let rec = self.file.rec();
+        let e = |e: rerun::RecordingStreamError| self.file.err(e);
         let base = format!("sim/{}", path_safe(&pair.pair_id));
         let score = self.score.name();
         let series = |path: &str, name: &str, c: [u8; 3], w: f32| -> Result<()> {
@@ -207,35 +194,20 @@ impl SimReviewWriter {
 
     /// Logs the table, sends the blueprint and moves the file into place.
     pub fn finish(mut self, table_md: &str) -> Result<()> {
-        let rec = self.rec.take().expect("not finished");
-        let dest = self.dest.clone();
-        let err = |e: &dyn std::fmt::Display| Error::output(&dest, e.to_string());
-        rec.log_static("table", &rerun::TextDocument::from_markdown(table_md))
-            .map_err(|e| err(&e))?;
+        self.file
+            .rec()
+            .log_static("table", &rerun::TextDocument::from_markdown(table_md))
+            .map_err(|e| self.file.err(e))?;
         let mut tabs: Vec<ContainerLike> = vec![
             TextDocumentView::new("Table I")
                 .with_origin("/table")
                 .into(),
         ];
         tabs.append(&mut self.tabs);
-        Blueprint::new(Tabs::new(tabs))
-            .with_time_panel(TimePanel::new().with_timeline("pair_time"))
-            .with_auto_views(false)
-            .send(&rec, BlueprintActivation::default())
-            .map_err(|e| err(&e))?;
-        rec.flush_blocking().map_err(|e| err(&e))?;
-        rec.disconnect();
-        drop(rec);
-        std::fs::rename(&self.tmp, &self.dest).map_err(|e| Error::io(&self.dest, e))
-    }
-}
-
-impl Drop for SimReviewWriter {
-    fn drop(&mut self) {
-        if let Some(rec) = self.rec.take() {
-            rec.disconnect();
-            drop(rec);
-            let _ = std::fs::remove_file(&self.tmp);
-        }
+        self.file.finish(
+            Blueprint::new(Tabs::new(tabs))
+                .with_time_panel(TimePanel::new().with_timeline("pair_time"))
+                .with_auto_views(false),
+        )
     }
 }
