@@ -72,16 +72,7 @@ fn main() {
         &[],
     )
     .expect("fit");
-    let gmm = model.gmm().expect("model");
-    let b = model.blocks;
-    let scorer = Scorer::new(
-        &gmm,
-        spec.cond_dim(),
-        b.s_lead,
-        b.a_future,
-        JsMethod::default(),
-    )
-    .expect("scorer");
+    let scorer = Scorer::for_model(&model, JsMethod::default()).expect("scorer");
     // The study's test pairs are 50 s or more: take the longest.
     pairs.sort_by_key(|p| std::cmp::Reverse(p.samples.len()));
     pairs.truncate(n_pairs);
@@ -119,7 +110,7 @@ fn main() {
         "{} pairs ({samples} samples, {:.0} s of driving), {runs} runs each, K = {}; I0 js {i0_js:.4} nats, w2 {i0_w2:.4} m/s²",
         pairs.len(),
         samples as f64 * dt,
-        gmm.weights.len()
+        model.weights.len()
     );
     let bench = |strategy: Strategy, score: Score, i0: f64, threads: usize| -> f64 {
         let pool = rayon::ThreadPoolBuilder::new()
@@ -141,7 +132,7 @@ fn main() {
                 .map(|p| {
                     let s = simulate_pair(p, &pols, &scorer, &spec, dt, &[strategy], &o)
                         .expect("simulate");
-                    (s.stretch[1] - s.stretch[0] - s.warmup - 1) * runs
+                    s.total_steps()
                 })
                 .sum()
         });

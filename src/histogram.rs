@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
 
-use crate::output::AtomicFile;
+use crate::output::{AtomicFile, csv_field};
 use crate::{Error, Result};
 
 /// How bin edges are spaced.
@@ -253,14 +253,6 @@ impl HistogramSet {
             .map_err(|e| Error::io(path, e.into_error()))?;
         drop(handle);
         file.commit()
-    }
-}
-
-fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
     }
 }
 

@@ -152,6 +152,13 @@ pub fn group_seed(seed: u64, key: &str, pct: f64) -> u64 {
     seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ h ^ pct.to_bits().rotate_left(17)
 }
 
+/// Whether sample `i` of `p` can be sampled into a subset: it has a next sample one period
+/// `dt` later (within a quarter period), whose speed and gap the row carries
+/// (`schemas/subsets.md`, eligible frames).
+pub fn has_next(p: &Pair, i: usize, dt: f64) -> bool {
+    i + 1 < p.samples.len() && ((p.samples.t_s[i + 1] - p.samples.t_s[i]) / dt - 1.0).abs() < 0.25
+}
+
 /// Schema of a subset dataset (`schemas/subsets.md`).
 pub fn subset_schema() -> SchemaRef {
     let f = |n: &str, t: DataType, null: bool| Field::new(n, t, null);

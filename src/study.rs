@@ -14,8 +14,8 @@ use rayon::prelude::*;
 use crate::control::calibrate::{NAMES, NutsOptions, Prior, Row, Sampling, calibrate};
 use crate::control::policy::Policy;
 use crate::control::simulate::{
-    METRICS, PairSimulation, Policies, Score, SimOptions, Strategy, default_beta, longest_stretch,
-    simulate_pair,
+    METRICS, PairSimulation, Policies, Score, SimOptions, Strategy, longest_stretch, simulate_pair,
+    switch_params,
 };
 use crate::features::WindowSpec;
 use crate::ingest::{IngestOptions, read_input, resolve};
@@ -27,7 +27,9 @@ use crate::output::sim_review::SimReviewWriter;
 use crate::output::table::{beats, markdown, summary_text, wins, write_csv};
 use crate::output::{AtomicFile, BatchWriter, FrameWriter, Staging};
 use crate::pairs::Pair;
-use crate::sample::{Kind, SubsetRows, SubsetSpec, fmt_pct, group_seed, select, subset_schema};
+use crate::sample::{
+    Kind, SubsetRows, SubsetSpec, fmt_pct, group_seed, has_next, select, subset_schema,
+};
 use crate::scan::Progress;
 use crate::{Error, Result};
 
@@ -84,7 +86,7 @@ pub fn write_simulation(
             "pair_id": s.pair_id,
             "stretch": s.stretch,
             "warmup_samples": s.warmup,
-            "simulated_s": (s.stretch[1] - s.stretch[0] - s.warmup - 1) as f64 * s.dt,
+            "simulated_s": s.simulated_s(),
             "i0": s.i0,
             "beta": s.beta,
             "human_jerk_rms": s.human_jerk_rms,
@@ -286,17 +288,8 @@ pub fn study(
     // Score with the model as written (JSON), so that `cf-scan score`/`simulate --model` on
     // the study's files give the same numbers.
     let model = GmrModel::read(&dir.join("model.json"))?;
-    let gmm = model
-        .gmm()
-        .map_err(|e| Error::input(dir.join("model.json"), e))?;
-    let scorer = Scorer::new(
-        &gmm,
-        o.spec.cond_dim(),
-        model.blocks.s_lead,
-        model.blocks.a_future,
-        o.js,
-    )
-    .map_err(|e| Error::input(dir.join("model.json"), e))?;
+    let scorer =
+        Scorer::for_model(&model, o.js).map_err(|e| Error::input(dir.join("model.json"), e))?;
 
     // 4. Score the test pairs (both scores: the subsets carry both).
     let t = Instant::now();
@@ -329,11 +322,7 @@ pub fn study(
         let p = &pairs[pi];
         let s = &scored[ti];
         let elig: Vec<usize> = (0..s.sample.len())
-            .filter(|&k| {
-                let i = s.sample[k];
-                i + 1 < p.samples.len()
-                    && ((p.samples.t_s[i + 1] - p.samples.t_s[i]) / dt - 1.0).abs() < 0.25
-            })
+            .filter(|&k| has_next(p, s.sample[k], dt))
             .collect();
         let vals: Vec<f64> = elig
             .iter()
@@ -442,18 +431,7 @@ pub fn study(
     let mut steps = 0usize;
     for (ti, &pi) in test_idx.iter().enumerate() {
         let [int, non, rand] = &policies[ti];
-        let i0 = match (o.i0, &int.sampling) {
-            (Some(v), _) => v,
-            (None, Some(s)) => s.threshold,
-            (None, None) => unreachable!("interactive selections have a threshold"),
-        };
-        let beta = o.beta.unwrap_or_else(|| default_beta(i0));
-        if beta.is_nan() || beta <= 0.0 {
-            return Err(Error::Usage(format!(
-                "pair `{}`: I0 = {i0} gives no positive β: give --beta",
-                pairs[pi].pair_id
-            )));
-        }
+        let (i0, beta) = switch_params(o.i0, o.beta, int, o.score)?;
         let so = SimOptions {
             runs: o.runs,
             seed: o.seed,
@@ -464,7 +442,7 @@ pub fn study(
         };
         let pols = Policies { int, non, rand };
         let s = simulate_pair(&pairs[pi], &pols, &scorer, &o.spec, dt, &o.strategies, &so)?;
-        steps += (s.stretch[1] - s.stretch[0] - s.warmup - 1) * o.strategies.len() * o.runs;
+        steps += s.total_steps();
         sims.push(s);
         progress.inc(1);
     }
@@ -483,13 +461,9 @@ pub fn study(
                 Role::Unused => "unused",
             };
             let p = &pairs[i];
-            let id = if p.pair_id.contains([',', '"']) {
-                format!("\"{}\"", p.pair_id.replace('"', "\"\""))
-            } else {
-                p.pair_id.clone()
-            };
             txt.push_str(&format!(
-                "{id},{r},{},{:.1}\n",
+                "{},{r},{},{:.1}\n",
+                crate::output::csv_field(&p.pair_id),
                 p.samples.len(),
                 p.samples.duration_s()
             ));

@@ -82,14 +82,8 @@ pub struct Args {
 pub fn run(a: Args, quiet: bool) -> Result<()> {
     let opts = a.ingest.options()?;
     let model = GmrModel::read(&a.model)?;
-    let g = model.gmm().map_err(|e| Error::input(&a.model, e))?;
     let spec = model.spec();
-    if (model.dt_s * opts.extract.rate_hz - 1.0).abs() > 1e-9 {
-        return Err(Error::Usage(format!(
-            "the model was fitted at dt {} s but --rate is {} Hz",
-            model.dt_s, opts.extract.rate_hz
-        )));
-    }
+    model.check_rate(opts.extract.rate_hz)?;
     let which = Which {
         js: a.scores.iter().any(|s| s == "js"),
         w2: a.scores.iter().any(|s| s == "w2"),
@@ -98,9 +92,7 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         return Err(Error::Usage("--scores takes js, w2 or js,w2".into()));
     }
     let method = a.js.method(a.seed);
-    let blocks = model.blocks;
-    let scorer = Scorer::new(&g, spec.cond_dim(), blocks.s_lead, blocks.a_future, method)
-        .map_err(|e| Error::input(&a.model, e))?;
+    let scorer = Scorer::for_model(&model, method).map_err(|e| Error::input(&a.model, e))?;
     let resolved = resolve(&a.inputs)?;
     let mut writer = BatchWriter::create(&a.out, scores_schema(a.emit_features))?;
     let pb = super::progress(quiet, 0, "pairs");

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use cf_scan::control::policy::Policy;
 use cf_scan::control::simulate::{
-    Policies, Score, SimOptions, Strategy, default_beta, simulate_pair,
+    Policies, Score, SimOptions, Strategy, simulate_pair, switch_params,
 };
 use cf_scan::ingest::{read_input, resolve};
 use cf_scan::intensity::Scorer;
@@ -95,39 +95,6 @@ pub struct Args {
     ingest: super::pairs::IngestArgs,
 }
 
-/// The switching threshold and width from the options or π_int's sampling record.
-pub fn threshold(sw: &SwitchArgs, int: &Policy) -> Result<(f64, f64)> {
-    let score: Score = sw.switch_by.into();
-    let i0 = match (sw.i0, &int.sampling) {
-        (Some(i0), _) => i0,
-        (None, Some(s)) => {
-            if let Some(on) = &s.score
-                && on != score.name()
-            {
-                return Err(Error::Usage(format!(
-                    "{}: π_int was sampled by {on}, but switching is by {}: give --i0 or --switch-by {on}",
-                    int.source,
-                    score.name()
-                )));
-            }
-            s.threshold
-        }
-        (None, None) => {
-            return Err(Error::Usage(format!(
-                "{}: the policy file records no sampling threshold; give --i0",
-                int.source
-            )));
-        }
-    };
-    let beta = sw.beta.unwrap_or_else(|| default_beta(i0));
-    if !(i0.is_finite() && beta > 0.0 && beta.is_finite()) {
-        return Err(Error::Usage(format!(
-            "need a finite I0 and a positive β (got I0 = {i0}, β = {beta}); give --i0/--beta"
-        )));
-    }
-    Ok((i0, beta))
-}
-
 struct PairPolicies {
     int: Policy,
     non: Policy,
@@ -181,22 +148,10 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
     }
     let model = GmrModel::read(&a.model)?;
     let opts = a.ingest.options()?;
-    if (model.dt_s * opts.extract.rate_hz - 1.0).abs() > 1e-9 {
-        return Err(Error::Usage(format!(
-            "the model was fitted at dt {} s but --rate is {} Hz",
-            model.dt_s, opts.extract.rate_hz
-        )));
-    }
-    let gmm = model.gmm().map_err(|e| Error::input(&a.model, e))?;
+    model.check_rate(opts.extract.rate_hz)?;
     let spec = model.spec();
-    let scorer = Scorer::new(
-        &gmm,
-        spec.cond_dim(),
-        model.blocks.s_lead,
-        model.blocks.a_future,
-        a.js.method(a.seed),
-    )
-    .map_err(|e| Error::input(&a.model, e))?;
+    let scorer =
+        Scorer::for_model(&model, a.js.method(a.seed)).map_err(|e| Error::input(&a.model, e))?;
     let staging = Staging::new(&a.out, a.force)?;
 
     // The pairs asked for, in the order asked (or input order).
@@ -239,7 +194,7 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
     let mut steps = 0usize;
     for p in &pairs {
         let pol = load_policies(&a, &p.pair_id, &strategies)?;
-        let (i0, beta) = threshold(&a.switch, &pol.int)?;
+        let (i0, beta) = switch_params(a.switch.i0, a.switch.beta, &pol.int, score)?;
         let o = SimOptions {
             runs: a.switch.runs,
             seed: a.seed,
@@ -254,7 +209,7 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
             rand: &pol.rand,
         };
         let s = simulate_pair(p, &pols, &scorer, &spec, model.dt_s, &strategies, &o)?;
-        steps += (s.stretch[1] - s.stretch[0] - s.warmup - 1) * strategies.len() * o.runs;
+        steps += s.total_steps();
         sims.push(s);
         pb.inc(1);
     }

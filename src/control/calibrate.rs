@@ -589,16 +589,10 @@ pub fn read_subset(path: &std::path::Path, pair: Option<&str>) -> Result<Subset>
         };
         let mut th: Vec<f64> = g.iter().map(|x| x[0]).collect();
         th.sort_by(f64::total_cmp);
-        let n = th.len();
-        let median = if n % 2 == 1 {
-            th[n / 2]
-        } else {
-            0.5 * (th[n / 2 - 1] + th[n / 2])
-        };
         Sampling {
             score,
-            threshold: median,
-            groups: n,
+            threshold: crate::scan::stats::quantile_sorted(&th, 0.5),
+            groups: th.len(),
         }
     });
     Ok(Subset { rows, sampling })

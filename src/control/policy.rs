@@ -5,6 +5,7 @@ use std::path::Path;
 
 use super::calibrate::{Calibration, NAMES, Sampling};
 use super::idm::Idm;
+use crate::scan::stats::quantile_sorted;
 use crate::{Error, Result};
 
 /// Posterior draws of one calibrated IDM policy.
@@ -103,12 +104,7 @@ impl Policy {
         [0, 1, 2, 3, 4].map(|q| {
             let mut v: Vec<f64> = self.draws.iter().map(|m| m.params()[q]).collect();
             v.sort_by(f64::total_cmp);
-            let n = v.len();
-            if n % 2 == 1 {
-                v[n / 2]
-            } else {
-                0.5 * (v[n / 2 - 1] + v[n / 2])
-            }
+            quantile_sorted(&v, 0.5)
         })
     }
 }

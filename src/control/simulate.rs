@@ -168,6 +168,45 @@ pub fn default_beta(i0: f64) -> f64 {
     i0 / 4.0
 }
 
+/// The switching threshold I0 and width β: `i0`, else the interactive sampling threshold
+/// recorded with π_int (which must be on `score`); `beta`, else [`default_beta`].
+pub fn switch_params(
+    i0: Option<f64>,
+    beta: Option<f64>,
+    int: &Policy,
+    score: Score,
+) -> Result<(f64, f64)> {
+    let i0 = match (i0, &int.sampling) {
+        (Some(i0), _) => i0,
+        (None, Some(s)) => {
+            if let Some(on) = &s.score
+                && on != score.name()
+            {
+                return Err(Error::Usage(format!(
+                    "{}: π_int was sampled by {on}, but switching is by {}: give --i0 or --switch-by {on}",
+                    int.source,
+                    score.name()
+                )));
+            }
+            s.threshold
+        }
+        (None, None) => {
+            return Err(Error::Usage(format!(
+                "{}: the policy file records no sampling threshold; give --i0",
+                int.source
+            )));
+        }
+    };
+    let beta = beta.unwrap_or_else(|| default_beta(i0));
+    if !(i0.is_finite() && beta > 0.0 && beta.is_finite()) {
+        return Err(Error::Usage(format!(
+            "{}: need a finite I0 and a positive β (got I0 = {i0}, β = {beta}); give --i0/--beta",
+            int.source
+        )));
+    }
+    Ok((i0, beta))
+}
+
 /// One simulated trajectory over a pair's stretch (index 0 = first sample of the stretch).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Trace {
@@ -313,6 +352,23 @@ pub struct PairSimulation {
     pub results: Vec<(Strategy, Vec<Metrics>)>,
     /// Kept trajectories (`keep_runs` per policy).
     pub traces: Vec<(Strategy, Trace)>,
+}
+
+impl PairSimulation {
+    /// Controlled steps of one run (the stretch after the warm-up).
+    pub fn controlled_steps(&self) -> usize {
+        self.stretch[1] - self.stretch[0] - self.warmup - 1
+    }
+
+    /// Simulated time of one run, s.
+    pub fn simulated_s(&self) -> f64 {
+        self.controlled_steps() as f64 * self.dt
+    }
+
+    /// Steps simulated over every policy and run.
+    pub fn total_steps(&self) -> usize {
+        self.results.iter().map(|(_, r)| r.len()).sum::<usize>() * self.controlled_steps()
+    }
 }
 
 /// The longest evenly spaced (at `dt`) stretch of a pair's samples.

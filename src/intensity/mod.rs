@@ -260,6 +260,18 @@ impl Scorer {
         })
     }
 
+    /// The scorer of a model file's mixture (shapes checked); errors name what is wrong.
+    pub fn for_model(model: &crate::model::GmrModel, js: JsMethod) -> Result<Scorer, String> {
+        let g = model.gmm()?;
+        Scorer::new(
+            &g,
+            model.spec().cond_dim(),
+            model.blocks.s_lead,
+            model.blocks.a_future,
+            js,
+        )
+    }
+
     /// Scores the frame whose conditioning vector (s_foll, s_lead, a_hist in model order) is
     /// `x`. `key` seeds Monte Carlo (ignored by quadrature).
     pub fn score(&self, x: &[f64], which: Which, key: u64, sc: &mut Scratch) -> FrameScore {

@@ -83,6 +83,17 @@ impl GmrModel {
         }
     }
 
+    /// Refuses frames at another rate than the model's (`rate_hz` is the ingest rate).
+    pub fn check_rate(&self, rate_hz: f64) -> Result<()> {
+        if (self.dt_s * rate_hz - 1.0).abs() > 1e-9 {
+            return Err(Error::Usage(format!(
+                "the model was fitted at dt {} s but --rate is {rate_hz} Hz",
+                self.dt_s
+            )));
+        }
+        Ok(())
+    }
+
     /// The mixture, after checking shapes.
     pub fn gmm(&self) -> std::result::Result<Gmm, String> {
         let spec = self.spec();

@@ -11,6 +11,15 @@ mod staging;
 pub mod table;
 
 pub use atomic::AtomicFile;
+
+/// A CSV field, quoted (RFC 4180) when it holds a comma, a quote or a newline.
+pub fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
 pub use parquet_io::{
     BatchWriter, FrameWriter, frame_groups, read_batches, read_frame_group, read_frames,
 };

@@ -135,7 +135,7 @@ impl SimReviewWriter {
             pair.source,
             a,
             b,
-            (b - a - sim.warmup - 1) as f64 * sim.dt,
+            sim.simulated_s(),
             sim.warmup as f64 * sim.dt,
             sim.i0,
             sim.beta,

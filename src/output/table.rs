@@ -161,7 +161,7 @@ pub fn markdown(sims: &[PairSimulation], title: &str) -> String {
             "| P{} | `{}` | {:.1} s | {} | {} |",
             i + 1,
             p.pair_id,
-            (p.stretch[1] - p.stretch[0] - p.warmup - 1) as f64 * p.dt,
+            p.simulated_s(),
             fmt_num(p.i0),
             fmt_num(p.beta)
         );
@@ -197,13 +197,7 @@ pub fn write_markdown(path: &Path, sims: &[PairSimulation], title: &str) -> Resu
 pub fn write_csv(path: &Path, sims: &[PairSimulation]) -> Result<()> {
     let (file, mut h) = AtomicFile::create(path)?;
     let mut out = String::from("pair_id,policy,metric,mean,sd,runs\n");
-    let q = |s: &str| {
-        if s.contains([',', '"', '\n']) {
-            format!("\"{}\"", s.replace('"', "\"\""))
-        } else {
-            s.to_string()
-        }
-    };
+    let q = crate::output::csv_field;
     for p in sims {
         for (s, _) in &p.results {
             for m in &METRICS {

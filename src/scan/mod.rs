@@ -32,7 +32,7 @@ use crate::output::{
 };
 use crate::pairs::ExtractionSummary;
 use crate::sample::{
-    Kind, Per, Selection, SubsetRows, SubsetSpec, group_seed, select, subset_schema,
+    Kind, Per, Selection, SubsetRows, SubsetSpec, group_seed, has_next, select, subset_schema,
 };
 use crate::{Error, Result};
 
@@ -280,25 +280,11 @@ pub fn scan(
             (m, Vec::new(), format!("read from {}", p.display()))
         }
     };
-    if (model.dt_s * opts.ingest.extract.rate_hz - 1.0).abs() > 1e-9 {
-        return Err(Error::Usage(format!(
-            "the model was fitted at dt {} s but --rate is {} Hz",
-            model.dt_s, opts.ingest.extract.rate_hz
-        )));
-    }
+    model.check_rate(opts.ingest.extract.rate_hz)?;
     model.write(&dir.join("model.json"))?;
-    let gmm = model
-        .gmm()
-        .map_err(|e| Error::input(dir.join("model.json"), e))?;
     let spec = model.spec();
-    let scorer = Scorer::new(
-        &gmm,
-        spec.cond_dim(),
-        model.blocks.s_lead,
-        model.blocks.a_future,
-        opts.js,
-    )
-    .map_err(|e| Error::input(dir.join("model.json"), e))?;
+    let scorer =
+        Scorer::for_model(&model, opts.js).map_err(|e| Error::input(dir.join("model.json"), e))?;
     stages.push(("model".into(), t.elapsed().as_secs_f64()));
 
     // ---- 3. score, histograms, ground truth
@@ -352,11 +338,7 @@ pub fn scan(
             let eligible = s
                 .sample
                 .iter()
-                .map(|&i| {
-                    i + 1 < p.samples.len()
-                        && ((p.samples.t_s[i + 1] - p.samples.t_s[i]) / model.dt_s - 1.0).abs()
-                            < 0.25
-                })
+                .map(|&i| has_next(p, i, model.dt_s))
                 .collect();
             scored.push(Scored {
                 scores: s,
@@ -676,8 +658,8 @@ pub fn scan(
         "frames": n_frames,
         "model": {
             "source": model_from,
-            "components": gmm.weights.len(),
-            "dim": gmm.dim,
+            "components": model.weights.len(),
+            "dim": spec.dim(),
             "fit": model.fit,
             "trials": trials.iter().map(|t| json!({"components": t.report.components, "mean_log_likelihood": t.report.mean_log_likelihood, "bic": t.report.bic, "iterations": t.report.iterations, "converged": t.report.converged, "seconds": t.seconds})).collect::<Vec<_>>(),
         },
