@@ -4,7 +4,8 @@
 //! Without inputs it generates a synthetic highD recording. It fits the default model
 //! (K = 6) on up to 50,000 windows and times the fit, then scores every frame on one thread
 //! (frames/s per core) for w2 alone, js alone (default adaptive quadrature, fixed 3-node
-//! quadrature, and the study's Monte Carlo with 256 draws) and both.
+//! quadrature, and the study's Monte Carlo with 256 draws) and both: the best of seven
+//! passes, and the median, the cases taking turns.
 
 use std::time::Instant;
 
@@ -13,6 +14,9 @@ use cf_scan::ingest::{IngestOptions, read_input, resolve};
 use cf_scan::intensity::{JsMethod, Scorer, Scratch, Which};
 use cf_scan::model::{FitOptions, fit};
 use cf_scan::pairs::Pair;
+
+/// Passes over the frames per case.
+const REPEATS: usize = 7;
 
 fn main() {
     let args: Vec<std::path::PathBuf> = std::env::args().skip(1).map(Into::into).collect();
@@ -105,19 +109,38 @@ fn main() {
             Which { js: true, w2: true },
         ),
     ];
-    for (name, method, which) in cases {
-        let s = Scorer::new(&g, spec.cond_dim(), b.s_lead, b.a_future, method).expect("scorer");
-        let mut sc = Scratch::default();
-        let t = Instant::now();
-        let mut sum = 0.0;
-        for (k, x) in xs.chunks_exact(spec.cond_dim()).enumerate() {
-            let r = s.score(x, which, k as u64, &mut sc);
-            sum += if which.js { r.js } else { r.w2 };
+    // This machine is shared and its speed drifts by tens of percent within a minute: the
+    // cases take turns, REPEATS rounds of one pass over all frames each, and each reports its
+    // best and its median pass.
+    let scorers: Vec<Scorer> = cases
+        .iter()
+        .map(|(_, method, _)| {
+            Scorer::new(&g, spec.cond_dim(), b.s_lead, b.a_future, *method).expect("scorer")
+        })
+        .collect();
+    let mut rates = vec![Vec::with_capacity(REPEATS); cases.len()];
+    let mut sums = vec![0.0; cases.len()];
+    let mut sc = Scratch::default();
+    for _ in 0..REPEATS {
+        for (i, ((_, _, which), s)) in cases.iter().zip(&scorers).enumerate() {
+            let t = Instant::now();
+            let mut sum = 0.0;
+            for (k, x) in xs.chunks_exact(spec.cond_dim()).enumerate() {
+                let r = s.score(x, *which, k as u64, &mut sc);
+                sum += if which.js { r.js } else { r.w2 };
+            }
+            rates[i].push(frames as f64 / t.elapsed().as_secs_f64());
+            sums[i] = sum;
         }
-        let secs = t.elapsed().as_secs_f64();
+    }
+    for (i, (name, _, _)) in cases.iter().enumerate() {
+        let r = &mut rates[i];
+        r.sort_by(f64::total_cmp);
         println!(
-            "  {name:45} {:>9.0} frames/s per core (checksum {sum:.4})",
-            frames as f64 / secs
+            "  {name:45} {:>9.0} frames/s per core (median {:.0}; checksum {:.4})",
+            r[REPEATS - 1],
+            r[REPEATS / 2],
+            sums[i]
         );
     }
     let _ = std::fs::remove_dir_all(&tmp);

@@ -6,6 +6,7 @@
 //! quadrature points, Bures terms) is computed once per model in [`Scorer::new`].
 
 pub mod gauss;
+mod kernels;
 pub mod ot;
 pub mod table;
 
@@ -184,10 +185,10 @@ pub struct Scratch {
     z: Vec<f64>,
     w: Vec<f64>,
     m: Vec<f64>,
-    terms: Vec<f64>,
-    lf: Vec<f64>,
-    lg: Vec<f64>,
-    acc: Vec<f64>,
+    terms: Vec<f32>,
+    lf: Vec<f32>,
+    lg: Vec<f32>,
+    acc: Vec<f32>,
     cost: Vec<f64>,
     emd: ot::Emd,
     samples: Vec<f64>,
@@ -293,13 +294,14 @@ impl Scorer {
 
 /// One tensor Gauss–Hermite rule laid out for every (source component c, target component e):
 /// the offsets P_e L_c z_j of the nodes in e's whitened coordinates (SoA by coordinate) and their
-/// squared norms.
+/// squared norms, in single precision (see `kernels`), the node count padded to a whole number
+/// of vector lanes with zero-weight nodes at the centre.
 #[derive(Debug, Clone)]
 struct Quad {
     nq: usize,
-    qw: Vec<f64>,
-    cz: Vec<f64>,
-    cz2: Vec<f64>,
+    qw: Vec<f32>,
+    cz: Vec<f32>,
+    cz2: Vec<f32>,
 }
 
 impl MixtureScorer {
@@ -376,10 +378,12 @@ impl MixtureScorer {
     fn layout(&self, nodes: usize) -> Quad {
         let (k, dy) = (self.k, self.dy);
         let (x, w) = gauss_hermite(nodes);
-        let nq = nodes.pow(dy as u32);
+        let n_rule = nodes.pow(dy as u32);
+        let nq = kernels::padded(n_rule);
         let mut zs = vec![0.0; nq * dy];
-        let mut qw = vec![1.0; nq];
-        for j in 0..nq {
+        let mut qw = vec![0.0; nq];
+        for j in 0..n_rule {
+            qw[j] = 1.0;
             let mut r = j;
             for t in 0..dy {
                 zs[j * dy + t] = x[r % nodes];
@@ -408,14 +412,19 @@ impl MixtureScorer {
                     let mut n2sum = 0.0;
                     for t in 0..dy {
                         let v: f64 = (0..dy).map(|q| mce[(t, q)] * zs[j * dy + q]).sum();
-                        cz[base + t * nq + j] = v;
+                        cz[base + t * nq + j] = v as f32;
                         n2sum += v * v;
                     }
-                    cz2[(c * n2 + e) * nq + j] = n2sum;
+                    cz2[(c * n2 + e) * nq + j] = n2sum as f32;
                 }
             }
         }
-        Quad { nq, qw, cz, cz2 }
+        Quad {
+            nq,
+            qw: qw.into_iter().map(|w| w as f32).collect(),
+            cz,
+            cz2,
+        }
     }
 
     /// Quadrature JS with adaptive refinement (see [`JsMethod::Quadrature`]).
@@ -528,7 +537,7 @@ impl MixtureScorer {
         sc.terms.resize(n2 * nq, 0.0);
         let mut total = 0.0;
         let mut total_ho = 0.0;
-        let mut b = [0.0f64; 4];
+        let mut b = [0.0f32; 4];
         for c in 0..n2 {
             let wc = sc.w[c];
             if wc < SKIP_SOURCE {
@@ -545,7 +554,7 @@ impl MixtureScorer {
                 let we = sc.w[e];
                 let row = &mut sc.terms[e * nq..(e + 1) * nq];
                 if we <= 0.0 {
-                    row.iter_mut().for_each(|t| *t = f64::NEG_INFINITY);
+                    row.iter_mut().for_each(|t| *t = f32::NEG_INFINITY);
                     continue;
                 }
                 let p = &self.p_inv[e * dy * dy..(e + 1) * dy * dy];
@@ -555,12 +564,12 @@ impl MixtureScorer {
                     for q in 0..dy {
                         s += p[t * dy + q] * (sc.m[c * dy + q] - sc.m[e * dy + q]);
                     }
-                    b[t] = s;
+                    b[t] = s as f32;
                     bb += s * s;
                 }
                 let base = (c * n2 + e) * dy * nq;
                 let cz2 = &quad.cz2[(c * n2 + e) * nq..(c * n2 + e + 1) * nq];
-                let off = we.ln() + self.lognorm[e] - 0.5 * bb;
+                let off = (we.ln() + self.lognorm[e] - 0.5 * bb) as f32;
                 if dy == 3 {
                     // The study's future (3 samples): one fused pass.
                     let cz = &quad.cz[base..base + 3 * nq];
@@ -589,19 +598,22 @@ impl MixtureScorer {
             // log f and log g at every node, column-wise so that the loops vectorise.
             sc.lf.resize(nq, 0.0);
             sc.lg.resize(nq, 0.0);
-            lse_rows(&sc.terms, nq, 0, k, &mut sc.lf, &mut sc.acc);
-            lse_rows(&sc.terms, nq, k, n2, &mut sc.lg, &mut sc.acc);
-            let (mut acc, mut acc_ho) = node_sums(&sc.lf[..nq], &sc.lg[..nq], &quad.qw, c < k);
+            sc.acc.resize(nq, 0.0);
+            kernels::lse_rows(&sc.terms, nq, 0, k, &mut sc.lf, &mut sc.acc);
+            kernels::lse_rows(&sc.terms, nq, k, n2, &mut sc.lg, &mut sc.acc);
+            let (mut acc, mut acc_ho) =
+                kernels::node_sums(&sc.lf[..nq], &sc.lg[..nq], &quad.qw, c < k);
             if !(acc.is_finite() && acc_ho.is_finite()) {
                 // Both densities underflowed at some node: the scalar path, which flags it.
                 (acc, acc_ho) = (0.0, 0.0);
                 for j in 0..nq {
-                    let d = sc.lf[j] - sc.lg[j];
+                    let d = sc.lf[j] as f64 - sc.lg[j] as f64;
                     let (h, sp_pos, sp_neg) = entropy_and_softplus(d);
-                    acc += quad.qw[j] * h;
+                    let qw = quad.qw[j] as f64;
+                    acc += qw * h;
                     // log(own / m) = ln 2 − softplus(other − own)
                     let sp = if c < k { sp_neg } else { sp_pos };
-                    acc_ho += quad.qw[j] * (std::f64::consts::LN_2 - sp);
+                    acc_ho += qw * (std::f64::consts::LN_2 - sp);
                 }
             }
             total += 0.5 * wc * acc;
@@ -737,43 +749,6 @@ fn binary_entropy_logit(d: f64) -> f64 {
     q * (a + sp_neg) + (1.0 - q) * sp_neg
 }
 
-/// exp(x) for x ≤ 0 (inputs above 0 are not needed here), relative error below 3e-10 (its
-/// results are summed and logged into densities whose logs enter the JS through a bounded
-/// integrand: 3e-10 relative is 1e-6 of the accuracy bound), written so that loops over it
-/// vectorise: round-to-nearest by the 1.5·2⁵² trick, the degree-8 Taylor polynomial on
-/// |r| ≤ ln2/2 (truncation (ln2/2)⁹/9! = 2e-10) and the exponent assembled from bits. Inputs below −708 give
-/// ~1e-308 instead of a denormal or 0, which no sum here can tell apart from 0.
-#[inline(always)]
-fn fast_exp(x: f64) -> f64 {
-    const LOG2E: f64 = std::f64::consts::LOG2_E;
-    const LN2_HI: f64 = 6.931_471_803_691_238e-1;
-    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-    const SHIFT: f64 = 6_755_399_441_055_744.0; // 1.5 · 2^52
-    let x = x.clamp(-708.0, 0.0);
-    let t = x * LOG2E + SHIFT;
-    let kf = t - SHIFT;
-    let r = (x - kf * LN2_HI) - kf * LN2_LO;
-    // Taylor coefficients 1/n!, n = 8..1, by Horner.
-    let mut p = 1.0 / 40_320.0;
-    for c in [
-        1.0 / 5_040.0,
-        1.0 / 720.0,
-        1.0 / 120.0,
-        1.0 / 24.0,
-        1.0 / 6.0,
-        0.5,
-        1.0,
-        1.0,
-    ] {
-        p = p * r + c;
-    }
-    // k = round(x·log2 e) sits in the low bits of t (two's complement offset from SHIFT); no
-    // float-to-int conversion, which has no packed form before AVX-512 and kept the loop
-    // scalar.
-    let k = t.to_bits().wrapping_sub(SHIFT.to_bits());
-    p * f64::from_bits(k.wrapping_add(1023) << 52)
-}
-
 /// Above this JS (nats) the first quadrature level is always checked against the next.
 const HIGH_JS: f64 = std::f64::consts::LN_2 / 2.0;
 
@@ -791,122 +766,6 @@ fn cpu_has_avx2() -> bool {
     false
 }
 
-/// ln(x) for finite x > 0 (used on sums of exponentials in [1, 2K] and on 1 + e, e in
-/// (0, 1]), absolute error below 1e-15 there, written so that loops over it vectorise: the
-/// exponent from the bits, the mantissa scaled into [√½, √2), and ln m = 2 atanh(s),
-/// s = (m − 1)/(m + 1), |s| ≤ 0.172, by its odd series to s²¹. glibc's `ln` is a call that
-/// stops the node loops from vectorising and was a quarter of the quadrature's time.
-#[inline(always)]
-fn fast_ln(x: f64) -> f64 {
-    let bits = x.to_bits();
-    // The biased exponent as a float by the 2^52 trick (no int-to-float conversion).
-    let mut e = f64::from_bits(0x4330_0000_0000_0000 | (bits >> 52)) - 4_503_599_627_371_519.0;
-    let mut m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
-    // m in [1, 2): fold into [√½, √2).
-    let big = m > std::f64::consts::SQRT_2;
-    m = if big { m * 0.5 } else { m };
-    e += if big { 1.0 } else { 0.0 };
-    let s = (m - 1.0) / (m + 1.0);
-    let s2 = s * s;
-    let mut p = 1.0 / 21.0;
-    for c in [
-        1.0 / 19.0,
-        1.0 / 17.0,
-        1.0 / 15.0,
-        1.0 / 13.0,
-        1.0 / 11.0,
-        1.0 / 9.0,
-        1.0 / 7.0,
-        1.0 / 5.0,
-        1.0 / 3.0,
-        1.0,
-    ] {
-        p = p * s2 + c;
-    }
-    e * std::f64::consts::LN_2 + 2.0 * s * p
-}
-
-/// ln(1 + e) for e in [0, 1]: the series for e < 1e-4 (where 1 + e would round), else
-/// [`fast_ln`]; branch-free.
-#[inline(always)]
-fn fast_ln1p(e: f64) -> f64 {
-    let series = e * (1.0 - e * (0.5 - e * (1.0 / 3.0)));
-    let direct = fast_ln(1.0 + e);
-    if e < 1e-4 { series } else { direct }
-}
-
-/// out[j] = log Σ_{e in from..to} exp(terms[e][j]), for every node j (−∞ when all are −∞).
-#[inline(always)]
-fn lse_rows(terms: &[f64], nq: usize, from: usize, to: usize, out: &mut [f64], sum: &mut Vec<f64>) {
-    let out = &mut out[..nq];
-    out.fill(f64::NEG_INFINITY);
-    for e in from..to {
-        let row = &terms[e * nq..(e + 1) * nq];
-        for (o, t) in out.iter_mut().zip(row) {
-            *o = o.max(*t);
-        }
-    }
-    sum.clear();
-    sum.resize(nq, 0.0);
-    for e in from..to {
-        let row = &terms[e * nq..(e + 1) * nq];
-        for ((s, t), m) in sum.iter_mut().zip(row).zip(out.iter()) {
-            *s += fast_exp(t - m);
-        }
-    }
-    for (o, s) in out.iter_mut().zip(sum.iter()) {
-        // s >= 1 (the largest term is exp(0)) unless every term is −∞ (then s is NaN and o
-        // stays −∞).
-        let l = fast_ln(s.max(1.0));
-        *o = if *o == f64::NEG_INFINITY { *o } else { *o + l };
-    }
-}
-
-/// Σ_j qw_j H(σ(d_j)) and Σ_j qw_j log(own/m) at the nodes of one source, d = log f − log g,
-/// with `own_is_f` telling which mixture the source belongs to (log(own/m) = ln 2 −
-/// softplus(other − own)). Branch-free so that it vectorises; NaN or ±∞ in the inputs give a
-/// non-finite sum (the caller then takes the scalar path).
-#[inline(always)]
-fn node_sums(lf: &[f64], lg: &[f64], qw: &[f64], own_is_f: bool) -> (f64, f64) {
-    let sign = if own_is_f { -1.0 } else { 1.0 };
-    #[inline(always)]
-    fn node(a: f64, b: f64, sign: f64) -> (f64, f64) {
-        let d = a - b;
-        let ad = d.abs();
-        let e = fast_exp(-ad);
-        let sp_small = fast_ln1p(e); // softplus(−|d|)
-        let q = e / (1.0 + e); // σ(−|d|)
-        let h = q * (ad + sp_small) + (1.0 - q) * sp_small;
-        // softplus(sign·d) = max(sign·d, 0) + softplus(−|d|)
-        let sp = (sign * d).max(0.0) + sp_small;
-        (h, std::f64::consts::LN_2 - sp)
-    }
-    // Four partial sums, so that the reduction vectorises (a fixed order: deterministic).
-    const L: usize = 4;
-    let (mut acc, mut acc_ho) = ([0.0f64; L], [0.0f64; L]);
-    let n = lf.len() / L * L;
-    for ((a, b), w) in lf[..n]
-        .chunks_exact(L)
-        .zip(lg[..n].chunks_exact(L))
-        .zip(qw[..n].chunks_exact(L))
-    {
-        for i in 0..L {
-            let (h, o) = node(a[i], b[i], sign);
-            acc[i] += w[i] * h;
-            acc_ho[i] += w[i] * o;
-        }
-    }
-    for j in n..lf.len() {
-        let (h, o) = node(lf[j], lg[j], sign);
-        acc[0] += qw[j] * h;
-        acc_ho[0] += qw[j] * o;
-    }
-    (
-        (acc[0] + acc[1]) + (acc[2] + acc[3]),
-        (acc_ho[0] + acc_ho[1]) + (acc_ho[2] + acc_ho[3]),
-    )
-}
-
 /// For d = log f − log g at a node: the binary entropy H(σ(d)) (nats), softplus(d) and
 /// softplus(−d), sharing one exp and one log1p. d = ±∞ gives H = 0; NaN (both −∞) gives 0 and
 /// infinite softplus, which flags the node to the refinement check.
@@ -916,7 +775,7 @@ fn entropy_and_softplus(d: f64) -> (f64, f64, f64) {
         return (0.0, f64::INFINITY, f64::INFINITY);
     }
     let a = d.abs();
-    let e = fast_exp(-a);
+    let e = (-a).exp();
     let sp_small = e.ln_1p(); // softplus(−|d|)
     let q = e / (1.0 + e); // σ(−|d|)
     let h = q * (a + sp_small) + (1.0 - q) * sp_small;
@@ -934,56 +793,6 @@ fn entropy_and_softplus(d: f64) -> (f64, f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn fast_ln_is_accurate() {
-        let mut worst = 0.0f64;
-        for i in 0..200_000 {
-            let x = 1.0 + 12.0 * i as f64 / 200_000.0;
-            worst = worst.max((fast_ln(x) - x.ln()).abs());
-        }
-        for x in [1e-300, 1e-5, 0.3, 0.707, 1.415, 1e7, 1e300] {
-            assert!(
-                (fast_ln(x) - x.ln()).abs() < 1e-13 * x.ln().abs().max(1.0),
-                "{x}"
-            );
-        }
-        assert!(worst < 1e-15, "{worst}");
-        let mut worst = 0.0f64;
-        for i in 0..=100_000 {
-            let e = if i < 50_000 {
-                1e-12 * 1e8f64.powf(i as f64 / 50_000.0)
-            } else {
-                (i - 50_000) as f64 / 50_000.0
-            };
-            worst = worst.max((fast_ln1p(e) - e.ln_1p()).abs() / e.max(1e-300));
-        }
-        assert!(worst < 1e-12, "{worst}");
-    }
-
-    #[test]
-    fn node_sums_match_the_scalar_path() {
-        let lf: Vec<f64> = (0..64)
-            .map(|i| -3.0 + 0.37 * i as f64 - 0.004 * (i * i) as f64)
-            .collect();
-        let lg: Vec<f64> = (0..64)
-            .map(|i| -1.0 - 0.21 * i as f64 + 0.02 * ((i * 7) % 5) as f64)
-            .collect();
-        let qw: Vec<f64> = (0..64).map(|i| 1.0 / (64.0 + i as f64)).collect();
-        for own_f in [true, false] {
-            let (a, b) = node_sums(&lf, &lg, &qw, own_f);
-            let (mut ra, mut rb) = (0.0, 0.0);
-            for j in 0..64 {
-                let (h, sp, sn) = entropy_and_softplus(lf[j] - lg[j]);
-                ra += qw[j] * h;
-                rb += qw[j] * (std::f64::consts::LN_2 - if own_f { sn } else { sp });
-            }
-            assert!(
-                (a - ra).abs() < 1e-13 && (b - rb).abs() < 1e-13,
-                "{a} {ra} {b} {rb}"
-            );
-        }
-    }
 
     #[test]
     fn vector_and_baseline_builds_agree_bit_for_bit() {
@@ -1028,21 +837,7 @@ mod tests {
     }
 
     #[test]
-    fn fast_exp_is_accurate() {
-        let mut worst = 0.0f64;
-        for i in 0..200_000 {
-            let x = -(i as f64) * 700.0 / 200_000.0;
-            let (a, b) = (fast_exp(x), x.exp());
-            worst = worst.max(((a - b) / b).abs());
-        }
-        assert!(worst < 3e-10, "{worst}");
-        assert_eq!(fast_exp(0.0), 1.0);
-        assert!(fast_exp(f64::NEG_INFINITY) < 1e-300);
-    }
-
-    #[test]
     fn entropy_and_softplus_limits() {
-        // Within the 3e-10 relative accuracy of fast_exp.
         let (h, sp, sn) = entropy_and_softplus(0.0);
         assert!((h - std::f64::consts::LN_2).abs() < 1e-15);
         assert!((sp - std::f64::consts::LN_2).abs() < 1e-15 && (sn - sp).abs() < 1e-15);
