@@ -252,12 +252,18 @@ fn independent_leader_gives_zero_intensity() {
 }
 
 /// The accuracy bound of issue 3: the default estimator within max(0.002, 2 %) of a
-/// high-order reference on every frame. It holds on the model fitted to the real highD pairs
-/// (0.25 of the bound over 3,656 frames against 16 nodes; 0.15 over 150 frames in
+/// high-order reference on every frame (`intensity::audit`). It holds on the model fitted to the
+/// real highD pairs (0.25 of the bound over all 10,928 frames against 16 nodes, by
+/// `examples/js_accuracy.rs`, which `.ci/run` runs; 0.15 over 150 frames in
 /// tests/py/crosscheck.py) but NOT on this model fitted to the synthetic traffic, whose nearly
 /// deterministic accelerations give very narrow, strongly correlated conditional components:
-/// 239 of 14,972 frames over the bound, worst 5.9x, most of them with js near ln 2 (nearly
-/// disjoint f and g, where the quadrature levels converge slowly from above). Run with
+/// 239 of 14,972 frames over the bound, worst 5.9x. 175 of them have js > 0.35 (nearly
+/// disjoint f and g, where the quadrature levels converge slowly from above); the worst are at
+/// js 0.05–0.2, where even the 16-node rule is off by up to 0.007 nats from 10⁶-draw Monte
+/// Carlo: a narrow component inside a broad one puts a feature on the scale of the narrow one
+/// into the broad one's integrand. Tried: multiple-importance weights that give narrow
+/// components more of the mass (α ∝ w·|Σ|^(−γ/2)): γ = 0.3 brings the count down to 36–42 but
+/// the worst stays 6.7x (10x at γ = 0.5), on the same frames. Run with
 /// `cargo test --release -- --ignored`.
 #[test]
 #[ignore = "open item of issue 3: JS accuracy bound not met on synthetic-traffic models"]
@@ -290,32 +296,7 @@ fn quadrature_accuracy_on_a_fitted_model() {
         ..Default::default()
     };
     let (g, _) = cf_scan::model::fit(&data, 23, &fo).unwrap();
-    let def = Scorer::new(&g, 20, [5, 15], [20, 23], JsMethod::default()).unwrap();
-    let exact = Scorer::new(
-        &g,
-        20,
-        [5, 15],
-        [20, 23],
-        JsMethod::Quadrature {
-            nodes: 16,
-            adaptive: false,
-        },
-    )
-    .unwrap();
-    let mc = Scorer::new(
-        &g,
-        20,
-        [5, 15],
-        [20, 23],
-        JsMethod::MonteCarloEntropy {
-            samples: 1_000_000,
-            seed: 1,
-        },
-    )
-    .unwrap();
-    let mut sc = Scratch::default();
-    let (mut n, mut worst, mut max_js) = (0, 0.0f64, 0.0f64);
-    let (mut checked_mc, mut over) = (0, 0);
+    let mut conds = Vec::new();
     for p in &pairs {
         for i in cf_scan::features::window_ends(p, &spec, 0.2, false)
             .into_iter()
@@ -323,39 +304,47 @@ fn quadrature_accuracy_on_a_fitted_model() {
         {
             let mut x = vec![0.0; 20];
             cf_scan::features::write_cond(p, &spec, i, &mut x);
-            let a = def.score(&x, BOTH, 0, &mut sc);
-            let b = exact.score(&x, BOTH, 0, &mut sc);
-            // Reference: the 16-node rule where it agrees with the default to half the bound,
-            // else bounded Monte Carlo with 10^6 draws (sd <= 3.5e-4).
-            let bound = |j: f64| 0.002f64.max(0.02 * j);
-            let mut reference = b.js;
-            if (a.js - b.js).abs() > 0.5 * bound(b.js) {
-                reference = mc.score(&x, BOTH, n as u64, &mut sc).js;
-                checked_mc += 1;
-            }
-            let e = (a.js - reference).abs() / bound(reference);
-            if e > 1.0 {
-                eprintln!(
-                    "frame {n}: default {:.5} 16-node {:.5} reference {:.5}",
-                    a.js, b.js, reference
-                );
-                over += 1;
-            }
-            worst = worst.max(e);
-            max_js = max_js.max(b.js);
-            assert!((a.w2 - b.w2).abs() < 1e-12);
-            n += 1;
+            conds.extend(x);
         }
     }
-    assert!(n > 500, "{n} frames");
+    let a = cf_scan::intensity::audit::audit_js(
+        &g,
+        20,
+        [5, 15],
+        [20, 23],
+        JsMethod::default(),
+        &conds,
+        1_000_000,
+    )
+    .unwrap();
+    for m in &a.misses {
+        eprintln!(
+            "frame {}: default {:.5} 16-node {:.5} reference {:.5} ({:.2} x)",
+            m.frame,
+            m.estimate,
+            m.high_order,
+            m.reference,
+            m.ratio()
+        );
+    }
+    assert!(a.frames > 500, "{} frames", a.frames);
     assert!(
-        max_js > 0.01,
-        "model shows no interaction at all ({max_js})"
+        a.max_js > 0.01,
+        "model shows no interaction at all ({})",
+        a.max_js
     );
     eprintln!(
-        "{n} frames, {checked_mc} checked by Monte Carlo, {over} over the bound, worst {worst:.2} x the bound"
+        "{} frames, {} checked by Monte Carlo, {} over the bound, worst {:.2} x the bound",
+        a.frames,
+        a.checked_by_mc,
+        a.misses.len(),
+        a.worst_ratio
     );
-    assert!(worst <= 1.0, "worst error is {worst} x the bound");
+    assert!(
+        a.worst_ratio <= 1.0,
+        "worst error is {} x the bound",
+        a.worst_ratio
+    );
 }
 
 #[test]

@@ -124,9 +124,14 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
     writer.finish()?;
     let secs = t0.elapsed().as_secs_f64();
     println!(
-        "scored {frames} frames of {pairs} pairs in {secs:.2} s ({:.0} frames/s, {} threads) -> {}",
+        "scored {frames} frames of {pairs} pairs in {secs:.2} s ({:.0} frames/s, {} thread{}) -> {}",
         frames as f64 / secs,
         rayon::current_num_threads(),
+        if rayon::current_num_threads() == 1 {
+            ""
+        } else {
+            "s"
+        },
         a.out.display()
     );
     Ok(())

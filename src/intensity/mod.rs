@@ -5,6 +5,7 @@
 //! two. Everything that does not depend on the frame (conditional covariances, regression matrices,
 //! quadrature points, Bures terms) is computed once per model in [`Scorer::new`].
 
+pub mod audit;
 pub mod gauss;
 mod kernels;
 pub mod ot;
@@ -142,7 +143,8 @@ pub enum JsMethod {
     /// the two disagree by more than a quarter of the accuracy bound max(0.002, 2 %), the frame
     /// is recomputed with more nodes (nodes + 2, + 5, + 9: 6, 9, 13) until they agree or two
     /// successive levels agree to that tolerance. Above js = ln 2 / 2 (nearly disjoint f and g)
-    /// the first level is always checked against the next.
+    /// the first level is always checked against the next. The node loops run in single
+    /// precision with f64 offsets and sums (rounding below 1e-5 nats, see `kernels`).
     Quadrature { nodes: usize, adaptive: bool },
     /// Monte Carlo as in the study (Hershey & Olsen): `samples` draws from each of f and g,
     /// seeded per frame.

@@ -1,0 +1,119 @@
+//! Accuracy audit of a JS estimator against an exact reference, frame by frame: the check of
+//! the accuracy bound max(0.002 nats, 2 %) that `examples/js_accuracy.rs` runs on any frame
+//! table and model, and that the tests run on synthetic models.
+
+use super::{JsMethod, Scorer, Scratch, Which};
+use crate::model::Gmm;
+
+/// The accuracy bound of the default estimator at a reference value `js` (nats).
+pub fn js_bound(js: f64) -> f64 {
+    0.002f64.max(0.02 * js)
+}
+
+/// One frame whose estimate is off by more than the bound.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JsMiss {
+    /// Index of the frame in the audited list.
+    pub frame: usize,
+    /// The audited estimate (nats).
+    pub estimate: f64,
+    /// The 16-node tensor Gauss–Hermite value (nats).
+    pub high_order: f64,
+    /// The reference used (nats): the 16-node value, or Monte Carlo where they disagree.
+    pub reference: f64,
+}
+
+impl JsMiss {
+    /// |estimate − reference| in units of the bound.
+    pub fn ratio(&self) -> f64 {
+        (self.estimate - self.reference).abs() / js_bound(self.reference)
+    }
+}
+
+/// What an audit found.
+#[derive(Debug, Clone, Default)]
+pub struct JsAudit {
+    /// Frames audited.
+    pub frames: usize,
+    /// Frames whose reference is bounded Monte Carlo (the estimate and the 16-node rule
+    /// disagreed by more than half the bound).
+    pub checked_by_mc: usize,
+    /// Frames off by more than the bound, worst first.
+    pub misses: Vec<JsMiss>,
+    /// Largest error in units of the bound (≤ 1 when the bound holds on every frame).
+    pub worst_ratio: f64,
+    /// Mean error in units of the bound.
+    pub mean_ratio: f64,
+    /// Largest reference JS seen (nats).
+    pub max_js: f64,
+}
+
+/// Audits `method` on frames with conditioning vectors `conds` (rows of `cond_dim`, model
+/// order) under the mixture `g` (leader block `s_lead`, future block `y`): the reference is
+/// the 16-node tensor Gauss–Hermite rule (4,096 nodes per component in 3-D) where it agrees
+/// with the estimate to half the bound, else the bounded Monte Carlo form with `mc_samples`
+/// draws from m (standard deviation ≤ 0.35/√n nats: 3.5e-4 at 10⁶), seeded per frame.
+pub fn audit_js(
+    g: &Gmm,
+    cond_dim: usize,
+    s_lead: [usize; 2],
+    y: [usize; 2],
+    method: JsMethod,
+    conds: &[f64],
+    mc_samples: usize,
+) -> Result<JsAudit, String> {
+    let js_only = Which {
+        js: true,
+        w2: false,
+    };
+    let under = Scorer::new(g, cond_dim, s_lead, y, method)?;
+    let high = Scorer::new(
+        g,
+        cond_dim,
+        s_lead,
+        y,
+        JsMethod::Quadrature {
+            nodes: 16,
+            adaptive: false,
+        },
+    )?;
+    let mc = Scorer::new(
+        g,
+        cond_dim,
+        s_lead,
+        y,
+        JsMethod::MonteCarloEntropy {
+            samples: mc_samples,
+            seed: 1,
+        },
+    )?;
+    let mut sc = Scratch::default();
+    let mut a = JsAudit::default();
+    let mut sum_ratio = 0.0;
+    for (i, x) in conds.chunks_exact(cond_dim).enumerate() {
+        let est = under.score(x, js_only, 0, &mut sc).js;
+        let hi = high.score(x, js_only, 0, &mut sc).js;
+        let mut reference = hi;
+        if (est - hi).abs() > 0.5 * js_bound(hi) {
+            reference = mc.score(x, js_only, i as u64, &mut sc).js;
+            a.checked_by_mc += 1;
+        }
+        let miss = JsMiss {
+            frame: i,
+            estimate: est,
+            high_order: hi,
+            reference,
+        };
+        let r = miss.ratio();
+        if r > 1.0 {
+            a.misses.push(miss);
+        }
+        a.worst_ratio = a.worst_ratio.max(r);
+        sum_ratio += r;
+        a.max_js = a.max_js.max(reference);
+        a.frames += 1;
+    }
+    a.mean_ratio = sum_ratio / a.frames.max(1) as f64;
+    a.misses.sort_by(|p, q| q.ratio().total_cmp(&p.ratio()));
+    Ok(a)
+}
