@@ -80,9 +80,14 @@ fn run() -> Result<(), String> {
         &conds,
         mc,
     )?;
+    let which = if every == 1 {
+        "every frame".to_string()
+    } else {
+        format!("1 in {every} of {n}")
+    };
     println!(
-        "JS accuracy of the default estimator: {} frames (1 in {every} of {n}), {} checked by \
-         Monte Carlo ({mc} draws); largest JS {:.4} nats",
+        "JS accuracy of the default estimator: {} frames ({which}), {} checked by Monte Carlo \
+         ({mc} draws); largest JS {:.4} nats",
         a.frames, a.checked_by_mc, a.max_js
     );
     println!(

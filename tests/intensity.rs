@@ -257,13 +257,18 @@ fn independent_leader_gives_zero_intensity() {
 /// `examples/js_accuracy.rs`, which `.ci/run` runs; 0.15 over 150 frames in
 /// tests/py/crosscheck.py) but NOT on this model fitted to the synthetic traffic, whose nearly
 /// deterministic accelerations give very narrow, strongly correlated conditional components:
-/// 239 of 14,972 frames over the bound, worst 5.9x. 175 of them have js > 0.35 (nearly
-/// disjoint f and g, where the quadrature levels converge slowly from above); the worst are at
-/// js 0.05–0.2, where even the 16-node rule is off by up to 0.007 nats from 10⁶-draw Monte
-/// Carlo: a narrow component inside a broad one puts a feature on the scale of the narrow one
-/// into the broad one's integrand. Tried: multiple-importance weights that give narrow
-/// components more of the mass (α ∝ w·|Σ|^(−γ/2)): γ = 0.3 brings the count down to 36–42 but
-/// the worst stays 6.7x (10x at γ = 0.5), on the same frames. Run with
+/// 203 of 14,972 frames over the bound, worst 3.8x (239 and 5.9x when the refinement levels
+/// were 6, 9, 13 nodes: odd rules are biased on this model, see `MixtureScorer::new`). 144 of
+/// them have js > 0.35, mostly a broad component of f against a narrow one of g: the narrow
+/// one puts a thin shell into the broad one's integrand, and the levels oscillate around the
+/// truth (0.605, 0.600, 0.582, 0.566, 0.561, 0.570 at 4–16 nodes against 0.583 by Monte
+/// Carlo). Found, not yet built: integrating ∫f·H over g's nodes instead, as ∫g·(f/g)·H, whose
+/// integrand grows like a quadratic there, converges on those frames (0.5826 at 8–16 nodes);
+/// it fails where f is the narrow one, so it needs a per-frame choice between the two. The
+/// worst frames (js 0.01–0.1) mix narrow and broad components on both sides, where neither
+/// measure converges. Also tried: multiple-importance weights that give narrow components
+/// more of the mass (α ∝ w·|Σ|^(−γ/2)): γ = 0.3 brought the count down to 36–42 but the worst
+/// to 6.7x (10x at γ = 0.5). Run with
 /// `cargo test --release -- --ignored`.
 #[test]
 #[ignore = "open item of issue 3: JS accuracy bound not met on synthetic-traffic models"]

@@ -141,7 +141,7 @@ pub enum JsMethod {
     /// also give the Hershey–Olsen form ½E_f[log f/m] + ½E_g[log g/m], which equals the bounded
     /// form ln 2 − E_m[H] exactly but reacts differently to an under-resolved integrand: where
     /// the two disagree by more than a quarter of the accuracy bound max(0.002, 2 %), the frame
-    /// is recomputed with more nodes (nodes + 2, + 5, + 9: 6, 9, 13) until they agree or two
+    /// is recomputed with more nodes (nodes + 2, + 4, + 8: 6, 8, 12) until they agree or two
     /// successive levels agree to that tolerance. Above js = ln 2 / 2 (nearly disjoint f and g)
     /// the first level is always checked against the next. The node loops run in single
     /// precision with f64 offsets and sums (rounding below 1e-5 nats, see `kernels`).
@@ -361,7 +361,13 @@ impl MixtureScorer {
             }
             let list: Vec<usize> = if adaptive {
                 let mut v = vec![nodes];
-                for extra in [2, 5, 9] {
+                // Even steps, so that an even start (the default 4) stays even: an odd rule puts a heavy node on each component's mean
+                // (3 nodes: 0.30 of the weight, 13 nodes: 0.04), which lands on or misses the
+                // narrow feature that a narrow component puts into a broad one's integrand. On
+                // the synthetic-traffic model the odd levels of one frame ran 0.18, 0.12, 0.095,
+                // 0.082, 0.075, 0.070 (3 to 13 nodes) against 0.058 by Monte Carlo, the even
+                // ones 0.053–0.058.
+                for extra in [2, 4, 8] {
                     v.push((nodes + extra).min(20));
                 }
                 v.dedup();
