@@ -264,7 +264,9 @@ fn independent_leader_gives_zero_intensity() {
 /// truth (0.605, 0.600, 0.582, 0.566, 0.561, 0.570 at 4–16 nodes against 0.583 by Monte
 /// Carlo). Found, not yet built: integrating ∫f·H over g's nodes instead, as ∫g·(f/g)·H, whose
 /// integrand grows like a quadratic there, converges on those frames (0.5826 at 8–16 nodes);
-/// it fails where f is the narrow one, so it needs a per-frame choice between the two. The
+/// it fails where f is the narrow one, so it needs a per-frame choice between the two; taking
+/// per half the estimate that changed less between levels made it worse (297 frames over,
+/// worst 11.8x: the cross estimate is often stable and wrong). The
 /// worst frames (js 0.01–0.1) mix narrow and broad components on both sides, where neither
 /// measure converges. Also tried: multiple-importance weights that give narrow components
 /// more of the mass (α ∝ w·|Σ|^(−γ/2)): γ = 0.3 brought the count down to 36–42 but the worst
