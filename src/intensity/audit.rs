@@ -66,27 +66,16 @@ pub fn audit_js(
         js: true,
         w2: false,
     };
-    let under = Scorer::new(g, cond_dim, s_lead, y, method)?;
-    let high = Scorer::new(
-        g,
-        cond_dim,
-        s_lead,
-        y,
-        JsMethod::Quadrature {
-            nodes: 16,
-            adaptive: false,
-        },
-    )?;
-    let mc = Scorer::new(
-        g,
-        cond_dim,
-        s_lead,
-        y,
-        JsMethod::MonteCarloEntropy {
-            samples: mc_samples,
-            seed: 1,
-        },
-    )?;
+    let scorer = |m: JsMethod| Scorer::new(g, cond_dim, s_lead, y, m);
+    let under = scorer(method)?;
+    let high = scorer(JsMethod::Quadrature {
+        nodes: 16,
+        adaptive: false,
+    })?;
+    let mc = scorer(JsMethod::MonteCarloEntropy {
+        samples: mc_samples,
+        seed: 1,
+    })?;
     let mut sc = Scratch::default();
     let mut a = JsAudit::default();
     let mut sum_ratio = 0.0;

@@ -361,12 +361,12 @@ impl MixtureScorer {
             }
             let list: Vec<usize> = if adaptive {
                 let mut v = vec![nodes];
-                // Even steps, so that an even start (the default 4) stays even: an odd rule puts a heavy node on each component's mean
-                // (3 nodes: 0.30 of the weight, 13 nodes: 0.04), which lands on or misses the
-                // narrow feature that a narrow component puts into a broad one's integrand. On
-                // the synthetic-traffic model the odd levels of one frame ran 0.18, 0.12, 0.095,
-                // 0.082, 0.075, 0.070 (3 to 13 nodes) against 0.058 by Monte Carlo, the even
-                // ones 0.053–0.058.
+                // Even steps, so that an even start (the default 4) stays even: an odd rule puts
+                // a heavy node on each component's mean (3 nodes: 0.30 of the weight, 13 nodes:
+                // 0.04), which lands on or misses the narrow feature that a narrow component
+                // puts into a broad one's integrand. On the synthetic-traffic model the odd
+                // levels of one frame ran 0.18, 0.12, 0.095, 0.082, 0.075, 0.070 (3 to 13
+                // nodes) against 0.058 by Monte Carlo, the even ones 0.053–0.058.
                 for extra in [2, 4, 8] {
                     v.push((nodes + extra).min(20));
                 }
