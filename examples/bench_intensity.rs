@@ -5,7 +5,8 @@
 //! (K = 6) on up to 50,000 windows and times the fit, then scores every frame on one thread
 //! (frames/s per core) for w2 alone, js alone (default adaptive quadrature, fixed 3-node
 //! quadrature, and the study's Monte Carlo with 256 draws) and both: the best of seven
-//! passes, and the median, the cases taking turns.
+//! passes, and the median, the cases taking turns. `CF_SCAN_BENCH_CASE=<text>` keeps only the
+//! cases whose name contains the text.
 
 use std::time::Instant;
 
@@ -112,6 +113,12 @@ fn main() {
     // This machine is shared and its speed drifts by tens of percent within a minute: the
     // cases take turns, REPEATS rounds of one pass over all frames each, and each reports its
     // best and its median pass.
+    // CF_SCAN_BENCH_CASE=<text> keeps only the cases whose name contains it (for profiling).
+    let only = std::env::var("CF_SCAN_BENCH_CASE").unwrap_or_default();
+    let cases: Vec<_> = cases
+        .into_iter()
+        .filter(|(name, _, _)| name.contains(only.as_str()))
+        .collect();
     let scorers: Vec<Scorer> = cases
         .iter()
         .map(|(_, method, _)| {

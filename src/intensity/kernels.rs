@@ -110,34 +110,41 @@ const L: usize = 8;
 
 /// Σ_j qw_j H(σ(d_j)) and Σ_j qw_j log(own/m) at the nodes of one source, d = log f − log g,
 /// with `own_is_f` telling which mixture the source belongs to (log(own/m) = ln 2 −
-/// softplus(other − own)). Branch-free so that it vectorises; NaN or ±∞ in the inputs give a
-/// non-finite sum (the caller then takes the scalar path). The node count is a multiple of 8
-/// (rules are padded with zero-weight nodes).
+/// softplus(other − own)); `h` and `o` are scratch of the node count. NaN or ±∞ in the inputs
+/// give a non-finite sum (the caller then takes the scalar path). The node count is a multiple
+/// of 8 (rules are padded with zero-weight nodes).
+///
+/// Two passes: the per-node values in one flat loop, which the loop vectoriser turns into
+/// 8-lane code (written as 8-lane blocks of fixed arrays, the same code stayed scalar: the
+/// selects in `ln` and `ln1p` stopped the block vectoriser), then the sums in f64.
 #[inline(always)]
-pub fn node_sums(lf: &[f32], lg: &[f32], qw: &[f32], own_is_f: bool) -> (f64, f64) {
+pub fn node_sums(
+    lf: &[f32],
+    lg: &[f32],
+    qw: &[f32],
+    own_is_f: bool,
+    h: &mut [f32],
+    o: &mut [f32],
+) -> (f64, f64) {
+    let n = lf.len();
+    debug_assert_eq!(n % L, 0);
     let sign = if own_is_f { -1.0f32 } else { 1.0 };
-    debug_assert_eq!(lf.len() % L, 0);
+    let (lg, qw, h, o) = (&lg[..n], &qw[..n], &mut h[..n], &mut o[..n]);
+    for j in 0..n {
+        let d = lf[j] - lg[j];
+        let ad = d.abs();
+        let e = exp(-ad);
+        let sp_small = ln1p(e); // softplus(−|d|)
+        let q = e / (1.0 + e); // σ(−|d|)
+        h[j] = qw[j] * (q * (ad + sp_small) + (1.0 - q) * sp_small);
+        // softplus(sign·d) = max(sign·d, 0) + softplus(−|d|)
+        o[j] = qw[j] * (std::f32::consts::LN_2 - ((sign * d).max(0.0) + sp_small));
+    }
     let (mut acc, mut acc_ho) = ([0.0f64; L], [0.0f64; L]);
-    for ((a, b), w) in lf
-        .chunks_exact(L)
-        .zip(lg.chunks_exact(L))
-        .zip(qw.chunks_exact(L))
-    {
-        let mut h = [0.0f32; L];
-        let mut o = [0.0f32; L];
+    for (hs, os) in h.chunks_exact(L).zip(o.chunks_exact(L)) {
         for i in 0..L {
-            let d = a[i] - b[i];
-            let ad = d.abs();
-            let e = exp(-ad);
-            let sp_small = ln1p(e); // softplus(−|d|)
-            let q = e / (1.0 + e); // σ(−|d|)
-            h[i] = w[i] * (q * (ad + sp_small) + (1.0 - q) * sp_small);
-            // softplus(sign·d) = max(sign·d, 0) + softplus(−|d|)
-            o[i] = w[i] * (std::f32::consts::LN_2 - ((sign * d).max(0.0) + sp_small));
-        }
-        for i in 0..L {
-            acc[i] += h[i] as f64;
-            acc_ho[i] += o[i] as f64;
+            acc[i] += hs[i] as f64;
+            acc_ho[i] += os[i] as f64;
         }
     }
     // A fixed order of the partial sums: deterministic.
@@ -201,7 +208,8 @@ mod tests {
             .collect();
         let qw: Vec<f32> = (0..64).map(|i| 1.0 / (64.0 + i as f32)).collect();
         for own_f in [true, false] {
-            let (a, b) = node_sums(&lf, &lg, &qw, own_f);
+            let (mut h, mut o) = (vec![0.0; 64], vec![0.0; 64]);
+            let (a, b) = node_sums(&lf, &lg, &qw, own_f, &mut h, &mut o);
             let (mut ra, mut rb) = (0.0, 0.0);
             for j in 0..64 {
                 let d = lf[j] as f64 - lg[j] as f64;

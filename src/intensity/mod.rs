@@ -191,6 +191,7 @@ pub struct Scratch {
     lf: Vec<f32>,
     lg: Vec<f32>,
     acc: Vec<f32>,
+    acc2: Vec<f32>,
     cost: Vec<f64>,
     emd: ot::Emd,
     samples: Vec<f64>,
@@ -607,10 +608,17 @@ impl MixtureScorer {
             sc.lf.resize(nq, 0.0);
             sc.lg.resize(nq, 0.0);
             sc.acc.resize(nq, 0.0);
+            sc.acc2.resize(nq, 0.0);
             kernels::lse_rows(&sc.terms, nq, 0, k, &mut sc.lf, &mut sc.acc);
             kernels::lse_rows(&sc.terms, nq, k, n2, &mut sc.lg, &mut sc.acc);
-            let (mut acc, mut acc_ho) =
-                kernels::node_sums(&sc.lf[..nq], &sc.lg[..nq], &quad.qw, c < k);
+            let (mut acc, mut acc_ho) = kernels::node_sums(
+                &sc.lf[..nq],
+                &sc.lg[..nq],
+                &quad.qw,
+                c < k,
+                &mut sc.acc,
+                &mut sc.acc2,
+            );
             if !(acc.is_finite() && acc_ho.is_finite()) {
                 // Both densities underflowed at some node: the scalar path, which flags it.
                 (acc, acc_ho) = (0.0, 0.0);
