@@ -63,7 +63,10 @@ fn main() {
         }
     }
     let frames = xs.len() / spec.cond_dim();
-    println!("scoring {frames} frames on one core:");
+    println!(
+        "scoring {frames} frames on one core ({:?} build of the quadrature; CF_SCAN_SIMD=baseline|avx2|avx512 caps it):",
+        cf_scan::intensity::Simd::detect()
+    );
     let b = spec.blocks();
     let cases: [(&str, JsMethod, Which); 5] = [
         (

@@ -1,5 +1,7 @@
 //! The quadrature's node loops, in single precision so that a 256-bit vector holds eight
-//! nodes (the f64 build held four and ran at two thirds of the speed).
+//! nodes and a 512-bit one sixteen (the f64 build held four and ran at two thirds of the
+//! speed). They are compiled three times, for the baseline target, AVX2 and AVX-512
+//! (`intensity::Simd`).
 //!
 //! Why single precision is enough: the values handled here are log densities at the nodes of
 //! one source component, where the source's own term is log w_c + log N_c ≥ −11 − 0.5·|z|²

@@ -225,8 +225,8 @@ pub struct MixtureScorer {
     levels: Vec<Quad>,
     /// Bures terms between f's and g's components, K×K.
     bures: Vec<f64>,
-    /// The CPU has AVX2: the quadrature runs its 4-lane build.
-    avx2: bool,
+    /// Which build of the quadrature's loops runs (the widest the CPU has).
+    simd: Simd,
 }
 
 impl Scorer {
@@ -329,7 +329,7 @@ impl MixtureScorer {
             lognorm: Vec::new(),
             levels: Vec::new(),
             bures: vec![0.0; k * k],
-            avx2: cpu_has_avx2(),
+            simd: Simd::detect(),
         };
         let covs: Vec<nalgebra::DMatrix<f64>> = cov_f
             .iter()
@@ -524,15 +524,26 @@ impl MixtureScorer {
     /// same nodes (unclamped; −∞ where a density underflows).
     fn js_quadrature(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
         #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
-            // SAFETY: the CPU has AVX2 (checked in `new`).
-            return unsafe { self.js_quadrature_avx2(quad, sc) };
+        {
+            match self.simd {
+                // SAFETY: the CPU has these features (checked by `Simd::detect`).
+                Simd::Avx512 => return unsafe { self.js_quadrature_avx512(quad, sc) },
+                Simd::Avx2 => return unsafe { self.js_quadrature_avx2(quad, sc) },
+                Simd::Baseline => {}
+            }
         }
         self.js_quadrature_body(quad, sc)
     }
 
-    /// The same code compiled for 4-lane vectors. No fused multiply-adds are used (Rust does
-    /// not contract), so the results equal the baseline path's bit for bit.
+    /// The same code compiled for 512-bit vectors (16 nodes per instruction); the same bits
+    /// as the baseline build (see [`Simd`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
+    unsafe fn js_quadrature_avx512(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
+        self.js_quadrature_body(quad, sc)
+    }
+
+    /// The same code compiled for 256-bit vectors (8 nodes per instruction).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn js_quadrature_avx2(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
@@ -772,14 +783,50 @@ const HIGH_JS: f64 = std::f64::consts::LN_2 / 2.0;
 /// `js_quadrature_body`).
 const SKIP_SOURCE: f64 = 2e-5;
 
-#[cfg(target_arch = "x86_64")]
-fn cpu_has_avx2() -> bool {
-    std::arch::is_x86_feature_detected!("avx2") && std::env::var_os("CF_SCAN_NO_AVX2").is_none()
+/// The builds of the quadrature's node loops: the same Rust code compiled for the baseline
+/// target (SSE2 on x86-64), for AVX2 and for AVX-512, chosen at run time. No fused
+/// multiply-adds are used (Rust does not contract `a * b + c`) and the node sums keep their
+/// eight partial sums whatever the vector width, so all builds give the same bits (tested).
+/// `CF_SCAN_SIMD=baseline|avx2|avx512` picks a narrower build than the CPU allows (for
+/// benchmarks); a wider one than the CPU has is never used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Simd {
+    Baseline,
+    Avx2,
+    Avx512,
 }
 
-#[cfg(not(target_arch = "x86_64"))]
-fn cpu_has_avx2() -> bool {
-    false
+impl Simd {
+    /// The widest build this CPU runs, capped by `CF_SCAN_SIMD`.
+    pub fn detect() -> Simd {
+        let cap = match std::env::var("CF_SCAN_SIMD").as_deref() {
+            Ok("baseline") | Ok("sse2") => Simd::Baseline,
+            Ok("avx2") => Simd::Avx2,
+            _ => Simd::Avx512,
+        };
+        Simd::supported()
+            .into_iter()
+            .rfind(|s| *s as u8 <= cap as u8)
+            .unwrap_or(Simd::Baseline)
+    }
+
+    /// The builds this CPU can run, narrowest first.
+    pub fn supported() -> Vec<Simd> {
+        let mut v = vec![Simd::Baseline];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                v.push(Simd::Avx2);
+                if std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx512vl")
+                    && std::arch::is_x86_feature_detected!("avx512dq")
+                {
+                    v.push(Simd::Avx512);
+                }
+            }
+        }
+        v
+    }
 }
 
 /// For d = log f − log g at a node: the binary entropy H(σ(d)) (nats), softplus(d) and
@@ -812,8 +859,8 @@ mod tests {
 
     #[test]
     fn vector_and_baseline_builds_agree_bit_for_bit() {
-        // Random 3-D mixtures (K = 4) with fixed covariances; the AVX2 build (where the CPU
-        // has it) against the baseline build of the same code.
+        // Random 3-D mixtures (K = 4) with fixed covariances; the AVX2 and AVX-512 builds
+        // (where the CPU has them) against the baseline build of the same code.
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
         let mut cov = |s: f64| {
             let a: Vec<f64> = (0..9).map(|_| rng.random::<f64>() - 0.5).collect();
@@ -828,9 +875,20 @@ mod tests {
         };
         let cf: Vec<Vec<f64>> = (0..4).map(|i| cov(0.05 * (i + 1) as f64)).collect();
         let cg: Vec<Vec<f64>> = (0..4).map(|i| cov(0.2 / (i + 1) as f64)).collect();
-        let fast = MixtureScorer::new(&cf, &cg, 3, JsMethod::default()).unwrap();
-        let mut base = fast.clone();
-        base.avx2 = false;
+        let mut base = MixtureScorer::new(&cf, &cg, 3, JsMethod::default()).unwrap();
+        base.simd = Simd::Baseline;
+        let builds: Vec<MixtureScorer> = Simd::supported()
+            .into_iter()
+            .skip(1)
+            .map(|simd| MixtureScorer {
+                simd,
+                ..base.clone()
+            })
+            .collect();
+        eprintln!(
+            "builds checked against the baseline: {:?}",
+            Simd::supported()
+        );
         let mut sc = Scratch::default();
         let which = Which {
             js: true,
@@ -845,10 +903,12 @@ mod tests {
             let (wf, wg) = (w(&mut rng), w(&mut rng));
             let mf: Vec<f64> = (0..12).map(|_| 2.0 * rng.random::<f64>() - 1.0).collect();
             let mg: Vec<f64> = (0..12).map(|_| 2.0 * rng.random::<f64>() - 1.0).collect();
-            let a = fast.score(&wf, &mf, &wg, &mg, which, 0, &mut sc).js;
             let b = base.score(&wf, &mf, &wg, &mg, which, 0, &mut sc).js;
-            assert_eq!(a.to_bits(), b.to_bits(), "{a} vs {b}");
-            assert!((0.0..=std::f64::consts::LN_2).contains(&a));
+            for fast in &builds {
+                let a = fast.score(&wf, &mf, &wg, &mg, which, 0, &mut sc).js;
+                assert_eq!(a.to_bits(), b.to_bits(), "{:?}: {a} vs {b}", fast.simd);
+            }
+            assert!((0.0..=std::f64::consts::LN_2).contains(&b));
         }
     }
 
