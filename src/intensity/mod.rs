@@ -192,6 +192,7 @@ pub struct Scratch {
     lg: Vec<f32>,
     acc: Vec<f32>,
     acc2: Vec<f32>,
+    head: Vec<f64>,
     cost: Vec<f64>,
     emd: ot::Emd,
     samples: Vec<f64>,
@@ -558,6 +559,10 @@ impl MixtureScorer {
         let mut total = 0.0;
         let mut total_ho = 0.0;
         let mut b = [0.0f32; 4];
+        // log w_e + log-normaliser of every target, once per frame (not once per source).
+        sc.head.clear();
+        sc.head
+            .extend((0..n2).map(|e| sc.w[e].ln() + self.lognorm[e]));
         for c in 0..n2 {
             let wc = sc.w[c];
             if wc < SKIP_SOURCE {
@@ -589,7 +594,7 @@ impl MixtureScorer {
                 }
                 let base = (c * n2 + e) * dy * nq;
                 let cz2 = &quad.cz2[(c * n2 + e) * nq..(c * n2 + e + 1) * nq];
-                let off = (we.ln() + self.lognorm[e] - 0.5 * bb) as f32;
+                let off = (sc.head[e] - 0.5 * bb) as f32;
                 if dy == 3 {
                     // The study's future (3 samples): one fused pass.
                     let cz = &quad.cz[base..base + 3 * nq];
