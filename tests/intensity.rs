@@ -270,7 +270,16 @@ fn independent_leader_gives_zero_intensity() {
 /// worst frames (js 0.01–0.1) mix narrow and broad components on both sides, where neither
 /// measure converges. Also tried: multiple-importance weights that give narrow components
 /// more of the mass (α ∝ w·|Σ|^(−γ/2)): γ = 0.3 brought the count down to 36–42 but the worst
-/// to 6.7x (10x at γ = 0.5). Run with
+/// to 6.7x (10x at γ = 0.5). The model's conditional components: three narrow ones (log det
+/// of the 3×3 covariance −15.5 to −17.7, about 0.06 m/s² per axis) and one broad (−5.8, 0.4
+/// m/s²); a typical miss has f one narrow component and g the same narrow one plus the broad
+/// one (frame with wf = [1, 0, 0, 0], wg = [0.72, 0, 0, 0.28]: 0.1318, 0.1305, 0.1284,
+/// 0.1259, 0.1250 at 4, 6, 8, 12, 16 nodes, converging from above), where H is a bump of the
+/// narrow component's size inside the broad one's integrand. Also tried (2026-12-15): handing
+/// that bump to the narrow component's nodes by a partition of unity, share λN_n / (N_b + λN_n)
+/// with λ equalising the two peaks, for every pair more than 3 nats apart in log det: worse
+/// (94 instead of 65 misses on every 4th frame, worst 7.5x), because at the narrow component's
+/// outer nodes the handed-over integrand is a step of height λ ≈ e⁵. Run with
 /// `cargo test --release -- --ignored`.
 #[test]
 #[ignore = "open item of issue 3: JS accuracy bound not met on synthetic-traffic models"]
