@@ -796,8 +796,11 @@ const SKIP_SOURCE: f64 = 2e-5;
 /// benchmarks); a wider one than the CPU has is never used.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Simd {
+    /// The target's baseline (SSE2 on x86-64: 4 nodes per instruction).
     Baseline,
+    /// AVX2: 8 nodes per instruction.
     Avx2,
+    /// AVX-512 (F, VL, DQ): 16 nodes per instruction.
     Avx512,
 }
 
