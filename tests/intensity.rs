@@ -256,31 +256,28 @@ fn independent_leader_gives_zero_intensity() {
 /// real highD pairs (0.25 of the bound over all 10,928 frames against 16 nodes, by
 /// `examples/js_accuracy.rs`, which `.ci/run` runs; 0.15 over 150 frames in
 /// tests/py/crosscheck.py) but NOT on this model fitted to the synthetic traffic, whose nearly
-/// deterministic accelerations give very narrow, strongly correlated conditional components:
-/// 203 of 14,972 frames over the bound, worst 3.8x (239 and 5.9x when the refinement levels
-/// were 6, 9, 13 nodes: odd rules are biased on this model, see `MixtureScorer::new`). 144 of
-/// them have js > 0.35, mostly a broad component of f against a narrow one of g: the narrow
-/// one puts a thin shell into the broad one's integrand, and the levels oscillate around the
-/// truth (0.605, 0.600, 0.582, 0.566, 0.561, 0.570 at 4–16 nodes against 0.583 by Monte
-/// Carlo). Found, not yet built: integrating ∫f·H over g's nodes instead, as ∫g·(f/g)·H, whose
-/// integrand grows like a quadratic there, converges on those frames (0.5826 at 8–16 nodes);
-/// it fails where f is the narrow one, so it needs a per-frame choice between the two; taking
-/// per half the estimate that changed less between levels made it worse (297 frames over,
-/// worst 11.8x: the cross estimate is often stable and wrong). The
-/// worst frames (js 0.01–0.1) mix narrow and broad components on both sides, where neither
-/// measure converges. Also tried: multiple-importance weights that give narrow components
-/// more of the mass (α ∝ w·|Σ|^(−γ/2)): γ = 0.3 brought the count down to 36–42 but the worst
-/// to 6.7x (10x at γ = 0.5). The model's conditional components: three narrow ones (log det
-/// of the 3×3 covariance −15.5 to −17.7, about 0.06 m/s² per axis) and one broad (−5.8, 0.4
-/// m/s²); a typical miss has f one narrow component and g the same narrow one plus the broad
-/// one (frame with wf = [1, 0, 0, 0], wg = [0.72, 0, 0, 0.28]: 0.1318, 0.1305, 0.1284,
-/// 0.1259, 0.1250 at 4, 6, 8, 12, 16 nodes, converging from above), where H is a bump of the
-/// narrow component's size inside the broad one's integrand. Also tried (2026-12-15): handing
-/// that bump to the narrow component's nodes by a partition of unity, share λN_n / (N_b + λN_n)
-/// with λ equalising the two peaks, for every pair more than 3 nats apart in log det: worse
-/// (94 instead of 65 misses on every 4th frame, worst 7.5x), because at the narrow component's
-/// outer nodes the handed-over integrand is a step of height λ ≈ e⁵. Run with
-/// `cargo test --release -- --ignored`.
+/// deterministic accelerations give very narrow conditional components: three narrow ones (log
+/// det of the 3×3 covariance −15.5 to −17.7, about 0.06 m/s² per axis) and one broad (−5.8,
+/// 0.4 m/s²). A narrow component of one mixture puts a bump or a thin shell into the integrand
+/// H of a broad component of the other, which the broad one's nodes under-resolve (one frame:
+/// 0.1318, 0.1305, 0.1284, 0.1259, 0.1250 at 4, 6, 8, 12, 16 nodes, converging from above).
+///
+/// History of this test's count (every frame; in brackets every 4th frame, 3,743):
+/// - refinement levels 6, 9, 13: 239 frames over the bound, worst 5.9x (odd rules are biased
+///   here, see `MixtureScorer::new`); levels 6, 8, 12: 203, worst 3.8x [65, 3.7x, mean 0.054];
+/// - broad sources integrated at the other mixture's nodes when that mixture is narrower on
+///   average (`CROSS_MARGIN` = 2.5 nats, 2026-12-15): 21 frames, worst 3.8x (margin 1.5: 23,
+///   worst 7.2x [9, 4.35x, mean 0.028 of the bound]). The rest mix a narrow and a broad
+///   component on the *same* side (f broad; g one narrow and one broad), where both measures
+///   cross the narrow one's shell.
+///
+/// Tried and dropped: per half, the cross estimate ∫g·(f/g)·H for ∫f·H chosen by which
+/// changed less between levels (297, 11.8x: often stable and wrong); multiple-importance
+/// weights α ∝ w·|Σ|^(−γ/2) (γ = 0.3: 36–42 frames, 6.7x; γ = 0.5: 10x); a partition of unity
+/// λN_n / (N_b + λN_n) handing the bump to the narrow component's nodes, λ equalising the
+/// peaks [94 frames, 7.5x: at the narrow one's outer nodes the handed-over integrand is a step
+/// of height λ ≈ e⁵]; the crossing rule "broader than every component of the other mixture"
+/// [45 frames, 3.7x]. Run with `cargo test --release -- --ignored`.
 #[test]
 #[ignore = "open item of issue 3: JS accuracy bound not met on synthetic-traffic models"]
 fn quadrature_accuracy_on_a_fitted_model() {

@@ -23,12 +23,22 @@
 /// from 0. Branch-free and without float-to-int conversion, so loops over it vectorise.
 #[inline(always)]
 pub fn exp(x: f32) -> f32 {
+    exp_in(x.clamp(-87.0, 0.0))
+}
+
+/// exp(x) for |x| ≤ 87 in f32 (inputs outside are clamped), with the accuracy of [`exp`].
+#[inline(always)]
+pub fn exp_wide(x: f32) -> f32 {
+    exp_in(x.clamp(-87.0, 87.0))
+}
+
+#[inline(always)]
+fn exp_in(x: f32) -> f32 {
     const LOG2E: f32 = std::f32::consts::LOG2_E;
     // ln 2 split so that k·LN2_HI is exact for |k| < 2⁹ (Cody–Waite).
     const LN2_HI: f32 = 0.693_359_4;
     const LN2_LO: f32 = -2.121_944_4e-4;
     const SHIFT: f32 = 12_582_912.0; // 1.5 · 2^23
-    let x = x.clamp(-87.0, 0.0);
     let t = x * LOG2E + SHIFT;
     let kf = t - SHIFT;
     let r = (x - kf * LN2_HI) - kf * LN2_LO;
@@ -152,6 +162,44 @@ pub fn node_sums(
     // A fixed order of the partial sums: deterministic.
     let fold = |a: [f64; L]| ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
     (fold(acc), fold(acc_ho))
+}
+
+/// The sums of a source's nodes for the crossed sources of the other mixture
+/// (`CROSS_MARGIN` in `intensity`): with r_j = Σ_b exp(t_b[j] − own_j) over the rows `rows` of
+/// `terms` (log w_b N_b at the nodes), Σ_j h_j r_j and Σ_j (o_j − qw_j (own_j − other_j)) r_j,
+/// where h and o are the per-node values that [`node_sums`] left (qw·H and qw·log(own/m)):
+/// the second is qw·log(other/m). Vectorised like [`node_sums`].
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn cross_sums(
+    terms: &[f32],
+    rows: &[usize],
+    own: &[f32],
+    other: &[f32],
+    qw: &[f32],
+    h: &[f32],
+    o: &[f32],
+    r: &mut [f32],
+) -> (f64, f64) {
+    let n = own.len();
+    let (other, qw, h, o, r) = (&other[..n], &qw[..n], &h[..n], &o[..n], &mut r[..n]);
+    r.fill(0.0);
+    for &b in rows {
+        let t = &terms[b * n..(b + 1) * n];
+        for j in 0..n {
+            r[j] += exp_wide(t[j] - own[j]);
+        }
+    }
+    let (mut acc, mut acc_o) = ([0.0f64; L], [0.0f64; L]);
+    for c in 0..n / L {
+        for i in 0..L {
+            let j = c * L + i;
+            acc[i] += (h[j] * r[j]) as f64;
+            acc_o[i] += ((o[j] - qw[j] * (own[j] - other[j])) * r[j]) as f64;
+        }
+    }
+    let fold = |a: [f64; L]| ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
+    (fold(acc), fold(acc_o))
 }
 
 /// Rounds a node count up to a whole number of lanes.

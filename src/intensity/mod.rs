@@ -143,8 +143,11 @@ pub enum JsMethod {
     /// the two disagree by more than a quarter of the accuracy bound max(0.002, 2 %), the frame
     /// is recomputed with more nodes (nodes + 2, + 4, + 8: 6, 8, 12) until they agree or two
     /// successive levels agree to that tolerance. Above js = ln 2 / 2 (nearly disjoint f and g)
-    /// the first level is always checked against the next. The node loops run in single
-    /// precision with f64 offsets and sums (rounding below 1e-5 nats, see `kernels`).
+    /// the first level is always checked against the next. Also with `adaptive`, a component
+    /// much broader than the other mixture is integrated at that mixture's nodes (see
+    /// `CROSS_MARGIN`); without it every component is integrated at its own nodes (the plain
+    /// tensor rule, which the accuracy audit uses as its reference). The node loops run in
+    /// single precision with f64 offsets and sums (rounding below 1e-5 nats, see `kernels`).
     Quadrature { nodes: usize, adaptive: bool },
     /// Monte Carlo as in the study (Hershey & Olsen): `samples` draws from each of f and g,
     /// seeded per frame.
@@ -193,6 +196,8 @@ pub struct Scratch {
     acc: Vec<f32>,
     acc2: Vec<f32>,
     head: Vec<f64>,
+    rows: Vec<usize>,
+    ratio: Vec<f32>,
     cost: Vec<f64>,
     emd: ot::Emd,
     samples: Vec<f64>,
@@ -228,6 +233,8 @@ pub struct MixtureScorer {
     bures: Vec<f64>,
     /// Which build of the quadrature's loops runs (the widest the CPU has).
     simd: Simd,
+    /// Broad sources may be integrated at the other mixture's nodes (adaptive quadrature).
+    cross: bool,
 }
 
 impl Scorer {
@@ -331,6 +338,7 @@ impl MixtureScorer {
             levels: Vec::new(),
             bures: vec![0.0; k * k],
             simd: Simd::detect(),
+            cross: matches!(js, JsMethod::Quadrature { adaptive: true, .. }),
         };
         let covs: Vec<nalgebra::DMatrix<f64>> = cov_f
             .iter()
@@ -563,8 +571,35 @@ impl MixtureScorer {
         sc.head.clear();
         sc.head
             .extend((0..n2).map(|e| sc.w[e].ln() + self.lognorm[e]));
+        // Sources integrated at the other mixture's nodes (see CROSS_MARGIN).
+        let mut cross = [false; 2 * MAX_CROSS_K];
+        if self.cross && n2 <= cross.len() {
+            let spread =
+                |r: std::ops::Range<usize>| -> f64 { r.map(|n| sc.w[n] * self.lognorm[n]).sum() };
+            let (spread_f, spread_g) = (spread(0..k), spread(k..n2));
+            for (c, x) in cross.iter_mut().enumerate().take(n2) {
+                let other = if c < k { spread_g } else { spread_f };
+                *x = sc.w[c] >= SKIP_SOURCE && other - self.lognorm[c] > CROSS_MARGIN;
+            }
+            // A crossed source is integrated at the other mixture's own sources, so the two
+            // mixtures cannot both have crossed sources: the side with the larger weighted
+            // margin keeps them.
+            if cross[..k].contains(&true) && cross[k..n2].contains(&true) {
+                let margin = |r: std::ops::Range<usize>, other: f64| -> f64 {
+                    r.filter(|&c| cross[c])
+                        .map(|c| sc.w[c] * (other - self.lognorm[c]))
+                        .sum()
+                };
+                let keep_f = margin(0..k, spread_g) >= margin(k..n2, spread_f);
+                let drop = if keep_f { k..n2 } else { 0..k };
+                cross[drop].iter_mut().for_each(|x| *x = false);
+            }
+        }
         for c in 0..n2 {
             let wc = sc.w[c];
+            if cross[c] {
+                continue; // integrated at the other mixture's nodes
+            }
             if wc < SKIP_SOURCE {
                 // A source this light changes the result by at most ½·w·(ln 2)/2 when its
                 // integral E_c[H] ∈ [0, ln 2] is taken as ln 2 / 2 (and E_c[log own/m] as the
@@ -635,7 +670,8 @@ impl MixtureScorer {
                 &mut sc.acc,
                 &mut sc.acc2,
             );
-            if !(acc.is_finite() && acc_ho.is_finite()) {
+            let vector_sums = acc.is_finite() && acc_ho.is_finite();
+            if !vector_sums {
                 // Both densities underflowed at some node: the scalar path, which flags it.
                 (acc, acc_ho) = (0.0, 0.0);
                 for j in 0..nq {
@@ -650,6 +686,50 @@ impl MixtureScorer {
             }
             total += 0.5 * wc * acc;
             total_ho += 0.5 * wc * acc_ho;
+            // The crossed sources b of the other mixture: ½ w_b E_b[H] =
+            // ½ Σ_c w_c E_c[H · w_b N_b / own], own = c's mixture, at c's nodes; likewise
+            // E_b[log(other/m)] for the Hershey–Olsen form.
+            let partners = if c < k { k..n2 } else { 0..k };
+            if partners.clone().any(|b| cross[b]) {
+                sc.rows.clear();
+                sc.rows.extend(partners.filter(|&b| cross[b]));
+                let (own, other) = if c < k {
+                    (&sc.lf[..nq], &sc.lg[..nq])
+                } else {
+                    (&sc.lg[..nq], &sc.lf[..nq])
+                };
+                sc.ratio.resize(nq, 0.0);
+                let (h, o) = if vector_sums {
+                    kernels::cross_sums(
+                        &sc.terms,
+                        &sc.rows,
+                        own,
+                        other,
+                        &quad.qw,
+                        &sc.acc,
+                        &sc.acc2,
+                        &mut sc.ratio,
+                    )
+                } else {
+                    // The scalar path of the node sums (a density underflowed): the same in f64.
+                    let (mut h, mut o) = (0.0, 0.0);
+                    for j in 0..nq {
+                        let r: f64 = sc
+                            .rows
+                            .iter()
+                            .map(|&b| ((sc.terms[b * nq + j] - own[j]) as f64).exp())
+                            .sum();
+                        let (hj, sp_own, _) = entropy_and_softplus((own[j] - other[j]) as f64);
+                        let qw = quad.qw[j] as f64 * r;
+                        h += qw * hj;
+                        // log(b's mixture / m) = ln 2 − softplus(own − other)
+                        o += qw * (std::f64::consts::LN_2 - sp_own);
+                    }
+                    (h, o)
+                };
+                total += 0.5 * wc * h;
+                total_ho += 0.5 * wc * o;
+            }
         }
         (
             (std::f64::consts::LN_2 - total).clamp(0.0, std::f64::consts::LN_2),
@@ -784,6 +864,23 @@ fn binary_entropy_logit(d: f64) -> f64 {
 /// Above this JS (nats) the first quadrature level is always checked against the next.
 const HIGH_JS: f64 = std::f64::consts::LN_2 / 2.0;
 
+/// A source component c is integrated at the nodes of the other mixture's components instead
+/// of its own (∫ N_c H = ∫ other · (N_c H / other), exact for any measure) when the other
+/// mixture is narrower on average: Σ_n w_n log-normaliser_n exceeds c's log-normaliser by more
+/// than this many nats (c's volume e^2.5 = 12 times the other's). A broad component's own
+/// nodes miss the bump that a narrow component of the other mixture puts into H, while
+/// H·N_c/other grows only like log(own/other) away from the other's support, which the
+/// narrow nodes integrate well. On the synthetic-traffic model of the ignored accuracy test
+/// (three narrow conditional components beside a broad one) it took the frames over the bound
+/// from 203 to 21 of 14,972 (worst unchanged, 3.8x; a margin of 1.5 gave 23 but a worst of
+/// 7.2x, on frames whose other mixture holds a broad component too). On the real highD model
+/// no source qualifies (same results, same speed); on models of generated traffic the extra
+/// node sums and the shifted refinement cost about a third of the speed.
+const CROSS_MARGIN: f64 = 2.5;
+
+/// Mixtures of up to this many components per side use the crossing of `CROSS_MARGIN`.
+const MAX_CROSS_K: usize = 32;
+
 /// Sources (components of f or g) lighter than this are not integrated (see
 /// `js_quadrature_body`).
 const SKIP_SOURCE: f64 = 2e-5;
@@ -864,6 +961,49 @@ fn entropy_and_softplus(d: f64) -> (f64, f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn broad_source_crossed_onto_a_narrow_mixture() {
+        // f one narrow component; g the same narrow one (slightly moved) and a broad one, as on
+        // models of generated traffic: the broad source's own nodes miss the bump that the
+        // narrow component puts into H, the narrow mixture's nodes (CROSS_MARGIN) do not.
+        let diag = |s: f64| vec![s * s, 0.0, 0.0, 0.0, s * s, 0.0, 0.0, 0.0, s * s];
+        let cf = vec![diag(0.06), diag(0.4)];
+        let cg = vec![diag(0.065), diag(0.4)];
+        let (wf, wg) = ([1.0, 0.0], [0.72, 0.28]);
+        let mf = [0.0, 0.0, 0.0, 0.5, 0.5, 0.5];
+        let mg = [0.02, 0.01, 0.0, 0.05, 0.0, -0.05];
+        let which = Which {
+            js: true,
+            w2: false,
+        };
+        let mut sc = Scratch::default();
+        let mut js = |m: JsMethod| {
+            MixtureScorer::new(&cf, &cg, 3, m)
+                .unwrap()
+                .score(&wf, &mf, &wg, &mg, which, 3, &mut sc)
+                .js
+        };
+        let reference = js(JsMethod::MonteCarloEntropy {
+            samples: 1_000_000,
+            seed: 5,
+        }); // standard deviation ≤ 3.5e-4 nats
+        let default = js(JsMethod::default());
+        let own_nodes = js(JsMethod::Quadrature {
+            nodes: 4,
+            adaptive: false,
+        });
+        let bound = 0.002f64.max(0.02 * reference);
+        eprintln!("reference {reference:.5}, default {default:.5}, own nodes {own_nodes:.5}");
+        assert!(
+            (default - reference).abs() < bound,
+            "{default} vs {reference}"
+        );
+        assert!(
+            (own_nodes - reference).abs() > bound,
+            "{own_nodes} vs {reference}"
+        );
+    }
 
     #[test]
     fn vector_and_baseline_builds_agree_bit_for_bit() {
