@@ -168,7 +168,10 @@ pub fn node_sums(
 /// (`CROSS_MARGIN` in `intensity`): with r_j = Σ_b exp(t_b[j] − own_j) over the rows `rows` of
 /// `terms` (log w_b N_b at the nodes), Σ_j h_j r_j and Σ_j (o_j − qw_j (own_j − other_j)) r_j,
 /// where h and o are the per-node values that [`node_sums`] left (qw·H and qw·log(own/m)):
-/// the second is qw·log(other/m). Vectorised like [`node_sums`].
+/// the second is qw·log(other/m). Vectorised like [`node_sums`]. The exponents stay far inside
+/// [`exp_wide`]'s range: a crossed b is broader than the source c's mixture, so at c's nodes
+/// w_b N_b / own ≤ peak_b / (w_c N_c) ≤ e^(11 + ½|z|²) with w_c ≥ 2e-5, below e^56 even at the
+/// 12-node level's outermost node (|z|² ≈ 90); each r_j keeps f32's relative accuracy.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub fn cross_sums(
@@ -221,6 +224,13 @@ mod tests {
         }
         assert!(worst < 3e-7, "{worst}");
         assert_eq!(exp(0.0), 1.0);
+        let mut worst = 0.0f64;
+        for i in 0..=400_000 {
+            let x = -87.0 + (i as f32) * 174.0 / 400_000.0;
+            let (a, b) = (exp_wide(x) as f64, (x as f64).exp());
+            worst = worst.max(((a - b) / b).abs());
+        }
+        assert!(worst < 3e-7, "exp_wide: {worst}");
         assert!(exp(f32::NEG_INFINITY) < 1e-37 && exp(f32::NEG_INFINITY) > 0.0);
     }
 
@@ -274,6 +284,38 @@ mod tests {
                 "{a} {ra} {b} {rb}"
             );
         }
+    }
+
+    #[test]
+    fn cross_sums_match_f64() {
+        let n = 32;
+        let own: Vec<f32> = (0..n).map(|i| -2.0 - 0.1 * i as f32).collect();
+        let other: Vec<f32> = (0..n).map(|i| -4.0 + 0.15 * i as f32).collect();
+        let terms: Vec<f32> = (0..3 * n)
+            .map(|i| -3.0 + 0.05 * (i % n) as f32 + if i >= 2 * n { 9.0 } else { 0.0 })
+            .collect();
+        let qw: Vec<f32> = (0..n).map(|i| 1.0 / (32.0 + i as f32)).collect();
+        let (mut h, mut o, mut r) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        node_sums(&own, &other, &qw, true, &mut h, &mut o);
+        let rows = [0, 2];
+        let (a, b) = cross_sums(&terms, &rows, &own, &other, &qw, &h, &o, &mut r);
+        let (mut ra, mut rb) = (0.0, 0.0);
+        for j in 0..n {
+            let ratio: f64 = rows
+                .iter()
+                .map(|&e| (terms[e * n + j] as f64 - own[j] as f64).exp())
+                .sum();
+            let d = own[j] as f64 - other[j] as f64; // log own − log other
+            let p = 1.0 / (1.0 + (-d).exp());
+            let hj = -(p * p.ln() + (1.0 - p) * (1.0 - p).ln());
+            ra += qw[j] as f64 * hj * ratio;
+            // log(other / m) = ln 2 − softplus(own − other)
+            rb += qw[j] as f64 * ratio * (std::f64::consts::LN_2 - (1.0 + d.exp()).ln());
+        }
+        assert!(
+            (a - ra).abs() < 1e-5 * ra.abs().max(1.0) && (b - rb).abs() < 1e-5 * rb.abs().max(1.0),
+            "{a} {ra} {b} {rb}"
+        );
     }
 
     #[test]
