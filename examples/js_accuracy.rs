@@ -3,7 +3,8 @@
 //! with `--mc` draws (default 10⁶) where the two disagree by more than half the bound
 //! max(0.002 nats, 2 %). Exits with status 1 when a frame is off by more than the bound.
 //!
-//! `cargo run --release --example js_accuracy -- INPUTS... --model MODEL.json [--every N] [--mc N]`
+//! `cargo run --release --example js_accuracy -- INPUTS... --model MODEL.json [--every N] [--mc N] [--show N]`
+//! (`--show`: how many of the worst frames over the bound to list, default 10)
 //! (INPUTS: anything `cf-scan score` reads, e.g. a frame table written by `cf-scan pairs`).
 
 use cf_scan::features::{window_ends, write_cond};
@@ -42,6 +43,10 @@ fn run() -> Result<(), String> {
         .map(|v| v.parse().map_err(|_| format!("--mc: not a count: {v}")))
         .transpose()?
         .unwrap_or(1_000_000);
+    let show: usize = take("--show")?
+        .map(|v| v.parse().map_err(|_| format!("--show: not a count: {v}")))
+        .transpose()?
+        .unwrap_or(10);
     if args.is_empty() {
         return Err("no inputs (frame tables, pair tables or highD recordings)".into());
     }
@@ -97,7 +102,7 @@ fn run() -> Result<(), String> {
         a.misses.len(),
         t.elapsed().as_secs_f64()
     );
-    for m in a.misses.iter().take(10) {
+    for m in a.misses.iter().take(show) {
         println!(
             "  frame {:6}: default {:.5}, 16-node {:.5}, reference {:.5} ({:.2} x the bound)",
             m.frame,

@@ -252,24 +252,25 @@ fn independent_leader_gives_zero_intensity() {
 }
 
 /// The accuracy bound of issue 3: the default estimator within max(0.002, 2 %) of a
-/// high-order reference on every frame (`intensity::audit`). It holds on the model fitted to the
-/// real highD pairs (0.25 of the bound over all 10,928 frames against 16 nodes, by
-/// `examples/js_accuracy.rs`, which `.ci/run` runs; 0.15 over 150 frames in
-/// tests/py/crosscheck.py) but NOT on this model fitted to the synthetic traffic, whose nearly
-/// deterministic accelerations give very narrow conditional components: three narrow ones (log
-/// det of the 3×3 covariance −15.5 to −17.7, about 0.06 m/s² per axis) and one broad (−5.8,
-/// 0.4 m/s²). A narrow component of one mixture puts a bump or a thin shell into the integrand
-/// H of a broad component of the other, which the broad one's nodes under-resolve (one frame:
-/// 0.1318, 0.1305, 0.1284, 0.1259, 0.1250 at 4, 6, 8, 12, 16 nodes, converging from above).
+/// high-order reference on every frame (`intensity::audit`: the 16-node rule, and 10⁶-draw
+/// Monte Carlo where the two disagree), here on a model fitted to synthetic traffic (K = 4,
+/// every 3rd frame: 14,972), whose nearly deterministic accelerations give very narrow
+/// conditional components: three narrow ones (log det of the 3×3 covariance −15.5 to −17.7,
+/// about 0.06 m/s² per axis) and one broad (−5.8, 0.4 m/s²). A narrow component puts a thin
+/// shell into the integrand H of a broad one (where w_n N_n meets the rest), which the broad
+/// one's nodes under-resolve and the tensor rules converge to slowly (one frame: 0.1318,
+/// 0.1305, 0.1284, 0.1259, 0.1250 at 4, 6, 8, 12, 16 nodes, converging from above).
+/// On the real highD pairs the bound holds as well (0.25 of it over all 10,928 frames, by
+/// `examples/js_accuracy.rs`, which `.ci/run` runs).
 ///
-/// History of this test's count (every frame; in brackets every 4th frame, 3,743):
+/// History of this test's count (every 3rd frame; in brackets every 12th, 3,743):
 /// - refinement levels 6, 9, 13: 239 frames over the bound, worst 5.9x (odd rules are biased
 ///   here, see `MixtureScorer::new`); levels 6, 8, 12: 203, worst 3.8x [65, 3.7x, mean 0.054];
 /// - broad sources integrated at the other mixture's nodes when that mixture is narrower on
-///   average (`CROSS_MARGIN` = 2.5 nats, 2026-12-15): 21 frames, worst 3.8x (margin 1.5: 23,
-///   worst 7.2x [9, 4.35x, mean 0.028 of the bound]). The rest mix a narrow and a broad
-///   component on the *same* side (f broad; g one narrow and one broad), where both measures
-///   cross the narrow one's shell.
+///   average (a crossing margin of 2.5 nats): 21 frames, worst 3.8x (margin 1.5: 23, worst
+///   7.2x [9, 4.35x]); the rest mixed a narrow and a broad component on the same side;
+/// - narrow components split out of the others' integrands and their shells integrated over a
+///   ball around each (`NARROW_MARGIN`, which replaced the crossing): 0 frames, worst 0.50x.
 ///
 /// Tried and dropped: per half, the cross estimate ∫g·(f/g)·H for ∫f·H chosen by which
 /// changed less between levels (297, 11.8x: often stable and wrong); multiple-importance
@@ -277,9 +278,11 @@ fn independent_leader_gives_zero_intensity() {
 /// λN_n / (N_b + λN_n) handing the bump to the narrow component's nodes, λ equalising the
 /// peaks [94 frames, 7.5x: at the narrow one's outer nodes the handed-over integrand is a step
 /// of height λ ≈ e⁵]; the crossing rule "broader than every component of the other mixture"
-/// [45 frames, 3.7x]. Run with `cargo test --release -- --ignored`.
+/// [45 frames, 3.7x]; counting components narrow in one direction only (slabs, by the
+/// generalised eigenvalues of the two covariances) as narrow: on the K = 6 model of 10 minutes
+/// of generated traffic it took out nearly every component and made the worst frames worse.
+/// About a minute in the dev profile (the audit's Monte Carlo).
 #[test]
-#[ignore = "open item of issue 3: JS accuracy bound not met on synthetic-traffic models"]
 fn quadrature_accuracy_on_a_fitted_model() {
     // A model fitted to synthetic highD traffic, frames from the same traffic: the default
     // (4 nodes, adaptive) against 12 nodes, on every frame.

@@ -93,17 +93,29 @@ pub fn lse_rows(
     out: &mut [f32],
     sum: &mut [f32],
 ) {
+    lse_of(terms, nq, from..to, out, sum)
+}
+
+/// [`lse_rows`] over the rows `rows` (any order-stable list of row indices).
+#[inline(always)]
+pub fn lse_of(
+    terms: &[f32],
+    nq: usize,
+    rows: impl Iterator<Item = usize> + Clone,
+    out: &mut [f32],
+    sum: &mut [f32],
+) {
     let out = &mut out[..nq];
     let sum = &mut sum[..nq];
     out.fill(f32::NEG_INFINITY);
-    for e in from..to {
+    for e in rows.clone() {
         let row = &terms[e * nq..(e + 1) * nq];
         for (o, t) in out.iter_mut().zip(row) {
             *o = o.max(*t);
         }
     }
     sum.fill(0.0);
-    for e in from..to {
+    for e in rows {
         let row = &terms[e * nq..(e + 1) * nq];
         for ((s, t), m) in sum.iter_mut().zip(row).zip(out.iter()) {
             *s += exp(t - m);
@@ -164,45 +176,111 @@ pub fn node_sums(
     (fold(acc), fold(acc_ho))
 }
 
-/// The sums of a source's nodes for the crossed sources of the other mixture
-/// (`CROSS_MARGIN` in `intensity`): with r_j = Σ_b exp(t_b[j] − own_j) over the rows `rows` of
-/// `terms` (log w_b N_b at the nodes), Σ_j h_j r_j and Σ_j (o_j − qw_j (own_j − other_j)) r_j,
-/// where h and o are the per-node values that [`node_sums`] left (qw·H and qw·log(own/m)):
-/// the second is qw·log(other/m). Vectorised like [`node_sums`]. The exponents stay far inside
-/// [`exp_wide`]'s range: a crossed b is broader than the source c's mixture, so at c's nodes
-/// w_b N_b / own ≤ peak_b / (w_c N_c) ≤ e^(11 + ½|z|²) with w_c ≥ 2e-5, below e^56 even at the
-/// 12-node level's outermost node (|z|² ≈ 90); each r_j keeps f32's relative accuracy.
+/// The sums of a narrow component's ball (`NARROW_MARGIN` in `intensity`), in one pass over
+/// the nodes: with the terms t_e = log w_e N_e at the ball's nodes (rows of `nq`, targets
+/// 0..k of f and k..2k of g), the full mixtures f, g, the reduced ones f̄, ḡ (rows not marked
+/// `narrow`) and the share s = N_q / Σ_narrow N_n of this ball (row `q`), returns
+/// Σ_j W_j (f̄ + ḡ) (H(d) − H(d̄)) and Σ_j W_j [f̄ (ho_f(d) − ho_f(d̄)) + ḡ (ho_g(d) − ho_g(d̄))],
+/// d = log f/g, d̄ = log f̄/ḡ, ho_f = log f/m, ho_g = log g/m, W_j = exp(lqw_j + ljac) · s_j
+/// (the ball's rule and Jacobian). All sums share one reference max M_j per node, so every
+/// row costs one exp: a row more than 87 nats below M_j counts as ~1e-38 of it (`exp`'s
+/// floor), a side without rows as ~1e-38, which moves no sum by a visible amount because
+/// such nodes carry weights of that order too. `buf` holds 8·nq scratch values.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub fn cross_sums(
+pub fn ball_sums(
     terms: &[f32],
-    rows: &[usize],
-    own: &[f32],
-    other: &[f32],
-    qw: &[f32],
-    h: &[f32],
-    o: &[f32],
-    r: &mut [f32],
+    nq: usize,
+    k: usize,
+    narrow: &[bool],
+    q: usize,
+    lqw: &[f32],
+    ljac: f32,
+    buf: &mut [f32],
 ) -> (f64, f64) {
-    let n = own.len();
-    let (other, qw, h, o, r) = (&other[..n], &qw[..n], &h[..n], &o[..n], &mut r[..n]);
-    r.fill(0.0);
-    for &b in rows {
-        let t = &terms[b * n..(b + 1) * n];
-        for j in 0..n {
-            r[j] += exp_wide(t[j] - own[j]);
+    const TINY: f32 = 1e-37;
+    let (mx, rest) = buf[..8 * nq].split_at_mut(nq);
+    let (sf, rest) = rest.split_at_mut(nq);
+    let (sg, rest) = rest.split_at_mut(nq);
+    let (sfb, rest) = rest.split_at_mut(nq);
+    let (sgb, rest) = rest.split_at_mut(nq);
+    let (sr, rest) = rest.split_at_mut(nq);
+    let (xq, tmp) = rest.split_at_mut(nq);
+    mx.fill(f32::NEG_INFINITY);
+    for e in 0..2 * k {
+        let row = &terms[e * nq..(e + 1) * nq];
+        for (m, t) in mx.iter_mut().zip(row) {
+            *m = m.max(*t);
         }
     }
-    let (mut acc, mut acc_o) = ([0.0f64; L], [0.0f64; L]);
-    for c in 0..n / L {
+    for v in [&mut *sf, &mut *sg, &mut *sfb, &mut *sgb, &mut *sr] {
+        v.fill(0.0);
+    }
+    for e in 0..2 * k {
+        let row = &terms[e * nq..(e + 1) * nq];
+        // This row's exp once (in xq, or in tmp when the row is not q's).
+        let x = if e == q { &mut *xq } else { &mut *tmp };
+        for ((x, t), m) in x.iter_mut().zip(row).zip(mx.iter()) {
+            *x = exp(t - m);
+        }
+        let x = if e == q { &*xq } else { &*tmp };
+        let full = if e < k { &mut *sf } else { &mut *sg };
+        for (s, v) in full.iter_mut().zip(x) {
+            *s += v;
+        }
+        let part = if narrow[e] {
+            &mut *sr
+        } else if e < k {
+            &mut *sfb
+        } else {
+            &mut *sgb
+        };
+        for (s, v) in part.iter_mut().zip(x) {
+            *s += v;
+        }
+    }
+    let entropy = |d: f32| -> (f32, f32, f32) {
+        let ad = d.abs();
+        let e = exp(-ad);
+        let sp = ln1p(e); // softplus(−|d|)
+        let p = e / (1.0 + e);
+        let h = p * (ad + sp) + (1.0 - p) * sp;
+        // log(f/m) = ln 2 − softplus(−d), log(g/m) = ln 2 − softplus(d)
+        let ln2 = std::f32::consts::LN_2;
+        (h, ln2 - ((-d).max(0.0) + sp), ln2 - (d.max(0.0) + sp))
+    };
+    // One flat pass per node (which vectorises; blocks of L lanes here did not), the values
+    // left in mx and sf, then fixed-order partial sums as in `node_sums`. Equal lengths
+    // spelled out, so that no bounds check stops the vectoriser.
+    let lqw = &lqw[..nq];
+    let (sf, sg, sfb, sgb, sr, xq) = (
+        &mut sf[..nq],
+        &sg[..nq],
+        &sfb[..nq],
+        &sgb[..nq],
+        &sr[..nq],
+        &xq[..nq],
+    );
+    let mx = &mut mx[..nq];
+    for j in 0..nq {
+        let d = ln(sf[j].max(TINY)) - ln(sg[j].max(TINY));
+        let db = ln(sfb[j].max(TINY)) - ln(sgb[j].max(TINY));
+        let (h, hof, hog) = entropy(d);
+        let (hb, hofb, hogb) = entropy(db);
+        let w = exp_wide(lqw[j] + ljac + mx[j]) * (xq[j] / sr[j].max(TINY));
+        let (wf, wg) = (w * sfb[j], w * sgb[j]);
+        mx[j] = (wf + wg) * (h - hb);
+        sf[j] = wf * (hof - hofb) + wg * (hog - hogb);
+    }
+    let (mut acc_h, mut acc_o) = ([0.0f64; L], [0.0f64; L]);
+    for (hs, os) in mx.chunks_exact(L).zip(sf.chunks_exact(L)) {
         for i in 0..L {
-            let j = c * L + i;
-            acc[i] += (h[j] * r[j]) as f64;
-            acc_o[i] += ((o[j] - qw[j] * (own[j] - other[j])) * r[j]) as f64;
+            acc_h[i] += hs[i] as f64;
+            acc_o[i] += os[i] as f64;
         }
     }
     let fold = |a: [f64; L]| ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
-    (fold(acc), fold(acc_o))
+    (fold(acc_h), fold(acc_o))
 }
 
 /// Rounds a node count up to a whole number of lanes.
@@ -287,34 +365,37 @@ mod tests {
     }
 
     #[test]
-    fn cross_sums_match_f64() {
-        let n = 32;
-        let own: Vec<f32> = (0..n).map(|i| -2.0 - 0.1 * i as f32).collect();
-        let other: Vec<f32> = (0..n).map(|i| -4.0 + 0.15 * i as f32).collect();
-        let terms: Vec<f32> = (0..3 * n)
-            .map(|i| -3.0 + 0.05 * (i % n) as f32 + if i >= 2 * n { 9.0 } else { 0.0 })
+    fn ball_sums_match_f64() {
+        // k = 2 per side: f rows 0, 1; g rows 2, 3; rows 1 and 2 narrow, the ball's q = 1.
+        let (n, k) = (32, 2);
+        let narrow = [false, true, true, false];
+        let terms: Vec<f32> = (0..4 * n)
+            .map(|i| {
+                let (e, j) = (i / n, (i % n) as f32);
+                [
+                    -2.0 + 0.1 * j,
+                    3.0 - 0.4 * j,
+                    1.0 - 0.2 * j,
+                    -1.0 + 0.05 * j,
+                ][e]
+            })
             .collect();
-        let qw: Vec<f32> = (0..n).map(|i| 1.0 / (32.0 + i as f32)).collect();
-        let (mut h, mut o, mut r) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-        node_sums(&own, &other, &qw, true, &mut h, &mut o);
-        let rows = [0, 2];
-        let (a, b) = cross_sums(&terms, &rows, &own, &other, &qw, &h, &o, &mut r);
-        let (mut ra, mut rb) = (0.0, 0.0);
+        let lqw: Vec<f32> = (0..n).map(|i| -1.0 - 0.1 * i as f32).collect();
+        let mut buf = vec![0.0; 8 * n];
+        let (h, o) = ball_sums(&terms, n, k, &narrow, 1, &lqw, -3.0, &mut buf);
+        let (mut rh, mut ro) = (0.0, 0.0);
         for j in 0..n {
-            let ratio: f64 = rows
-                .iter()
-                .map(|&e| (terms[e * n + j] as f64 - own[j] as f64).exp())
-                .sum();
-            let d = own[j] as f64 - other[j] as f64; // log own − log other
-            let p = 1.0 / (1.0 + (-d).exp());
-            let hj = -(p * p.ln() + (1.0 - p) * (1.0 - p).ln());
-            ra += qw[j] as f64 * hj * ratio;
-            // log(other / m) = ln 2 − softplus(own − other)
-            rb += qw[j] as f64 * ratio * (std::f64::consts::LN_2 - (1.0 + d.exp()).ln());
+            let t = |e: usize| (terms[e * n + j] as f64).exp();
+            let (f, g, fb, gb) = (t(0) + t(1), t(2) + t(3), t(0), t(3));
+            let ent = |p: f64| -(p * p.ln() + (1.0 - p) * (1.0 - p).ln());
+            let w = (lqw[j] as f64 - 3.0).exp() * t(1) / (t(1) + t(2));
+            let hof = |f: f64, g: f64| (2.0 * f / (f + g)).ln();
+            rh += w * (fb + gb) * (ent(f / (f + g)) - ent(fb / (fb + gb)));
+            ro += w * (fb * (hof(f, g) - hof(fb, gb)) + gb * (hof(g, f) - hof(gb, fb)));
         }
         assert!(
-            (a - ra).abs() < 1e-5 * ra.abs().max(1.0) && (b - rb).abs() < 1e-5 * rb.abs().max(1.0),
-            "{a} {ra} {b} {rb}"
+            (h - rh).abs() < 1e-5 * rh.abs().max(1.0) && (o - ro).abs() < 1e-5 * ro.abs().max(1.0),
+            "{h} {rh} {o} {ro}"
         );
     }
 

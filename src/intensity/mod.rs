@@ -16,7 +16,7 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 
 use crate::model::Gmm;
-use gauss::{bures2, chol, gauss_hermite, sub};
+use gauss::{bures2, chol, gauss_hermite, gauss_legendre, lebedev14, sub};
 
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
 
@@ -143,10 +143,11 @@ pub enum JsMethod {
     /// the two disagree by more than a quarter of the accuracy bound max(0.002, 2 %), the frame
     /// is recomputed with more nodes (nodes + 2, + 4, + 8: 6, 8, 12) until they agree or two
     /// successive levels agree to that tolerance. Above js = ln 2 / 2 (nearly disjoint f and g)
-    /// the first level is always checked against the next. Also with `adaptive`, a component
-    /// much broader than the other mixture is integrated at that mixture's nodes (see
-    /// `CROSS_MARGIN`); without it every component is integrated at its own nodes (the plain
-    /// tensor rule, which the accuracy audit uses as its reference). The node loops run in
+    /// the first level is always checked against the next. Also with `adaptive` (and a future
+    /// of 3 samples), a component much narrower than another one it lies in is taken out of
+    /// the integrands of the others and its effect on them integrated over a ball around it
+    /// (see `NARROW_MARGIN`); without it every component is integrated at its own nodes (the
+    /// plain tensor rule, which the accuracy audit uses as its reference). The node loops run in
     /// single precision with f64 offsets and sums (rounding below 1e-5 nats, see `kernels`).
     Quadrature { nodes: usize, adaptive: bool },
     /// Monte Carlo as in the study (Hershey & Olsen): `samples` draws from each of f and g,
@@ -196,8 +197,10 @@ pub struct Scratch {
     acc: Vec<f32>,
     acc2: Vec<f32>,
     head: Vec<f64>,
-    rows: Vec<usize>,
-    ratio: Vec<f32>,
+    /// Components taken out as narrow, this frame (see `NARROW_MARGIN`).
+    narrow: Vec<bool>,
+    /// Their balls' correction (H and Hershey–Olsen sums), once computed this frame.
+    ball_sums: Option<(f64, f64)>,
     cost: Vec<f64>,
     emd: ot::Emd,
     samples: Vec<f64>,
@@ -233,8 +236,9 @@ pub struct MixtureScorer {
     bures: Vec<f64>,
     /// Which build of the quadrature's loops runs (the widest the CPU has).
     simd: Simd,
-    /// Broad sources may be integrated at the other mixture's nodes (adaptive quadrature).
-    cross: bool,
+    /// The ball rule around a narrow component (adaptive quadrature, 3-D future; see
+    /// `NARROW_MARGIN`).
+    ball: Option<Quad>,
 }
 
 impl Scorer {
@@ -311,6 +315,8 @@ impl Scorer {
 struct Quad {
     nq: usize,
     qw: Vec<f32>,
+    /// ln of the weights (the ball rule only; −∞ on padding).
+    lqw: Vec<f32>,
     cz: Vec<f32>,
     cz2: Vec<f32>,
 }
@@ -338,7 +344,7 @@ impl MixtureScorer {
             levels: Vec::new(),
             bures: vec![0.0; k * k],
             simd: Simd::detect(),
-            cross: matches!(js, JsMethod::Quadrature { adaptive: true, .. }),
+            ball: None,
         };
         let covs: Vec<nalgebra::DMatrix<f64>> = cov_f
             .iter()
@@ -389,12 +395,16 @@ impl MixtureScorer {
                 let q = s.layout(n);
                 s.levels.push(q);
             }
+            if adaptive && dy == 3 {
+                s.ball = Some(s.layout_ball());
+            }
         }
         Ok(s)
     }
 
+    /// The tensor Gauss–Hermite rule with `nodes` points per dimension.
     fn layout(&self, nodes: usize) -> Quad {
-        let (k, dy) = (self.k, self.dy);
+        let dy = self.dy;
         let (x, w) = gauss_hermite(nodes);
         let n_rule = nodes.pow(dy as u32);
         let nq = kernels::padded(n_rule);
@@ -409,6 +419,50 @@ impl MixtureScorer {
                 r /= nodes;
             }
         }
+        self.layout_nodes(&zs, &qw)
+    }
+
+    /// The ball rule of `NARROW_MARGIN` in 3-D: Lebedev's 14 directions times Gauss–Legendre
+    /// in the radius on [0, BALL_RADIUS] (whitened units of the narrow component), weights
+    /// r² dr dΩ, so that Σ_j qw_j φ(u_j) ≈ ∫_{|u| < R} φ(u) du.
+    fn layout_ball(&self) -> Quad {
+        let (x, w) = gauss_legendre(BALL_RADIAL);
+        let dirs = lebedev14();
+        let n_rule = BALL_RADIAL * dirs.len();
+        let nq = kernels::padded(n_rule);
+        let mut zs = vec![0.0; nq * 3];
+        let mut qw = vec![0.0; nq];
+        let half = 0.5 * BALL_RADIUS;
+        for (i, (xi, wi)) in x.iter().zip(&w).enumerate() {
+            let r = half * (xi + 1.0);
+            let wr = wi * half * r * r * 4.0 * std::f64::consts::PI;
+            for (a, (p, wa)) in dirs.iter().enumerate() {
+                let j = i * dirs.len() + a;
+                for t in 0..3 {
+                    zs[j * 3 + t] = r * p[t];
+                }
+                qw[j] = wr * wa;
+            }
+        }
+        let mut q = self.layout_nodes(&zs, &qw);
+        q.lqw = qw
+            .iter()
+            .map(|&v| {
+                if v > 0.0 {
+                    v.ln() as f32
+                } else {
+                    f32::NEG_INFINITY
+                }
+            })
+            .collect();
+        q
+    }
+
+    /// Lays out a rule with nodes `zs` (nq × dy, standard coordinates, padded) and weights
+    /// `qw` (0 on padding) for every (source, target) pair.
+    fn layout_nodes(&self, zs: &[f64], qw: &[f64]) -> Quad {
+        let (k, dy) = (self.k, self.dy);
+        let nq = qw.len();
         let n2 = 2 * k;
         let mut cz = vec![0.0; n2 * n2 * dy * nq];
         let mut cz2 = vec![0.0; n2 * n2 * nq];
@@ -439,7 +493,8 @@ impl MixtureScorer {
         }
         Quad {
             nq,
-            qw: qw.into_iter().map(|w| w as f32).collect(),
+            qw: qw.iter().map(|&w| w as f32).collect(),
+            lqw: Vec::new(),
             cz,
             cz2,
         }
@@ -450,6 +505,19 @@ impl MixtureScorer {
         let bound = |j: f64| 0.002f64.max(0.02 * j);
         let mut js = 0.0;
         let mut prev = f64::NAN;
+        let n2 = 2 * self.k;
+        // log w_e + log-normaliser of every target, once per frame (not once per source).
+        sc.head.clear();
+        sc.head
+            .extend((0..n2).map(|e| sc.w[e].ln() + self.lognorm[e]));
+        // Narrow components taken out of the other sources' integrands (see NARROW_MARGIN),
+        // and their balls' correction, once per frame for all levels.
+        sc.narrow.clear();
+        sc.narrow.resize(n2, false);
+        if self.ball.is_some() {
+            self.find_narrow(sc);
+        }
+        sc.ball_sums = None;
         for (i, q) in self.levels.iter().enumerate() {
             let (bounded, ho) = self.js_quadrature(q, sc);
             js = bounded;
@@ -561,45 +629,18 @@ impl MixtureScorer {
 
     #[inline(always)]
     fn js_quadrature_body(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
-        let (k, dy, nq) = (self.k, self.dy, quad.nq);
+        let (k, nq) = (self.k, quad.nq);
         let n2 = 2 * k;
-        sc.terms.resize(n2 * nq, 0.0);
+        sc.terms.resize(
+            n2 * quad.nq.max(self.ball.as_ref().map_or(0, |b| b.nq)),
+            0.0,
+        );
         let mut total = 0.0;
         let mut total_ho = 0.0;
-        let mut b = [0.0f32; 4];
-        // log w_e + log-normaliser of every target, once per frame (not once per source).
-        sc.head.clear();
-        sc.head
-            .extend((0..n2).map(|e| sc.w[e].ln() + self.lognorm[e]));
-        // Sources integrated at the other mixture's nodes (see CROSS_MARGIN).
-        let mut cross = [false; 2 * MAX_CROSS_K];
-        if self.cross && n2 <= cross.len() {
-            let spread =
-                |r: std::ops::Range<usize>| -> f64 { r.map(|n| sc.w[n] * self.lognorm[n]).sum() };
-            let (spread_f, spread_g) = (spread(0..k), spread(k..n2));
-            for (c, x) in cross.iter_mut().enumerate().take(n2) {
-                let other = if c < k { spread_g } else { spread_f };
-                *x = sc.w[c] >= SKIP_SOURCE && other - self.lognorm[c] > CROSS_MARGIN;
-            }
-            // A crossed source is integrated at the other mixture's own sources, so the two
-            // mixtures cannot both have crossed sources: the side with the larger weighted
-            // margin keeps them.
-            if cross[..k].contains(&true) && cross[k..n2].contains(&true) {
-                let margin = |r: std::ops::Range<usize>, other: f64| -> f64 {
-                    r.filter(|&c| cross[c])
-                        .map(|c| sc.w[c] * (other - self.lognorm[c]))
-                        .sum()
-                };
-                let keep_f = margin(0..k, spread_g) >= margin(k..n2, spread_f);
-                let drop = if keep_f { k..n2 } else { 0..k };
-                cross[drop].iter_mut().for_each(|x| *x = false);
-            }
-        }
+        let narrow = std::mem::take(&mut sc.narrow);
+        let any_narrow = narrow.contains(&true);
         for c in 0..n2 {
             let wc = sc.w[c];
-            if cross[c] {
-                continue; // integrated at the other mixture's nodes
-            }
             if wc < SKIP_SOURCE {
                 // A source this light changes the result by at most ½·w·(ln 2)/2 when its
                 // integral E_c[H] ∈ [0, ln 2] is taken as ln 2 / 2 (and E_c[log own/m] as the
@@ -609,48 +650,10 @@ impl MixtureScorer {
                 total_ho += 0.5 * wc * 0.5 * std::f64::consts::LN_2;
                 continue;
             }
-            // terms[e][j] = log w_e + log N_e(y_cj)
-            for e in 0..n2 {
-                let we = sc.w[e];
-                let row = &mut sc.terms[e * nq..(e + 1) * nq];
-                if we <= 0.0 {
-                    row.iter_mut().for_each(|t| *t = f32::NEG_INFINITY);
-                    continue;
-                }
-                let p = &self.p_inv[e * dy * dy..(e + 1) * dy * dy];
-                let mut bb = 0.0;
-                for t in 0..dy {
-                    let mut s = 0.0;
-                    for q in 0..dy {
-                        s += p[t * dy + q] * (sc.m[c * dy + q] - sc.m[e * dy + q]);
-                    }
-                    b[t] = s as f32;
-                    bb += s * s;
-                }
-                let base = (c * n2 + e) * dy * nq;
-                let cz2 = &quad.cz2[(c * n2 + e) * nq..(c * n2 + e + 1) * nq];
-                let off = (sc.head[e] - 0.5 * bb) as f32;
-                if dy == 3 {
-                    // The study's future (3 samples): one fused pass.
-                    let cz = &quad.cz[base..base + 3 * nq];
-                    let (z0, rest) = cz.split_at(nq);
-                    let (z1, z2) = rest.split_at(nq);
-                    for ((((t, q2), a0), a1), a2) in row.iter_mut().zip(cz2).zip(z0).zip(z1).zip(z2)
-                    {
-                        *t = off - 0.5 * q2 - b[0] * a0 - b[1] * a1 - b[2] * a2;
-                    }
-                } else {
-                    for (j, t) in row.iter_mut().enumerate() {
-                        *t = off - 0.5 * cz2[j];
-                    }
-                    for (tdim, &bt) in b.iter().enumerate().take(dy) {
-                        let cz = &quad.cz[base + tdim * nq..base + (tdim + 1) * nq];
-                        for (t, z) in row.iter_mut().zip(cz) {
-                            *t -= bt * z;
-                        }
-                    }
-                }
-            }
+            // The other sources see the mixtures without the narrow components (H̄); the
+            // narrow ones see the whole mixtures.
+            let masked = any_narrow && !narrow[c];
+            self.fill_terms(quad, c, if masked { &narrow } else { &[] }, sc);
             // JS = ln 2 − E_m[H(π)], π = f / (f + g), H the binary entropy (nats), and
             // E_m = ½ E_f + ½ E_g: a bounded, smooth integrand, so a few nodes suffice and a
             // narrow component of one mixture cannot drive the estimate out of [0, ln 2] (as
@@ -670,8 +673,7 @@ impl MixtureScorer {
                 &mut sc.acc,
                 &mut sc.acc2,
             );
-            let vector_sums = acc.is_finite() && acc_ho.is_finite();
-            if !vector_sums {
+            if !(acc.is_finite() && acc_ho.is_finite()) {
                 // Both densities underflowed at some node: the scalar path, which flags it.
                 (acc, acc_ho) = (0.0, 0.0);
                 for j in 0..nq {
@@ -686,54 +688,130 @@ impl MixtureScorer {
             }
             total += 0.5 * wc * acc;
             total_ho += 0.5 * wc * acc_ho;
-            // The crossed sources b of the other mixture: ½ w_b E_b[H] =
-            // ½ Σ_c w_c E_c[H · w_b N_b / own], own = c's mixture, at c's nodes; likewise
-            // E_b[log(other/m)] for the Hershey–Olsen form.
-            let partners = if c < k { k..n2 } else { 0..k };
-            if partners.clone().any(|b| cross[b]) {
-                sc.rows.clear();
-                sc.rows.extend(partners.filter(|&b| cross[b]));
-                let (own, other) = if c < k {
-                    (&sc.lf[..nq], &sc.lg[..nq])
-                } else {
-                    (&sc.lg[..nq], &sc.lf[..nq])
-                };
-                sc.ratio.resize(nq, 0.0);
-                let (h, o) = if vector_sums {
-                    kernels::cross_sums(
-                        &sc.terms,
-                        &sc.rows,
-                        own,
-                        other,
-                        &quad.qw,
-                        &sc.acc,
-                        &sc.acc2,
-                        &mut sc.ratio,
-                    )
-                } else {
-                    // The scalar path of the node sums (a density underflowed): the same in f64.
-                    let (mut h, mut o) = (0.0, 0.0);
-                    for j in 0..nq {
-                        let r: f64 = sc
-                            .rows
-                            .iter()
-                            .map(|&b| ((sc.terms[b * nq + j] - own[j]) as f64).exp())
-                            .sum();
-                        let (hj, sp_own, _) = entropy_and_softplus((own[j] - other[j]) as f64);
-                        let qw = quad.qw[j] as f64 * r;
-                        h += qw * hj;
-                        // log(b's mixture / m) = ln 2 − softplus(own − other)
-                        o += qw * (std::f64::consts::LN_2 - sp_own);
-                    }
-                    (h, o)
-                };
-                total += 0.5 * wc * h;
-                total_ho += 0.5 * wc * o;
-            }
         }
+        if any_narrow && let Some(ball) = &self.ball {
+            let (h, o) = match sc.ball_sums {
+                Some(v) => v,
+                None => {
+                    let mut v = (0.0, 0.0);
+                    for q in 0..n2 {
+                        if narrow[q] {
+                            let (h, o) = self.ball_sums(ball, q, &narrow, sc);
+                            v.0 += 0.5 * h;
+                            v.1 += 0.5 * o;
+                        }
+                    }
+                    sc.ball_sums = Some(v);
+                    v
+                }
+            };
+            total += h;
+            total_ho += o;
+        }
+        sc.narrow = narrow;
         (
             (std::f64::consts::LN_2 - total).clamp(0.0, std::f64::consts::LN_2),
             total_ho,
+        )
+    }
+
+    /// Marks in `narrow` the components q (weight ≥ SKIP_SOURCE) whose log-normaliser exceeds
+    /// that of another component s (weight ≥ SKIP_SOURCE, either mixture) by NARROW_MARGIN
+    /// while q's mean lies within NARROW_COVER (squared Mahalanobis) of s: the components
+    /// whose shell (where w_q N_q meets the rest) s's nodes would under-resolve.
+    fn find_narrow(&self, sc: &mut Scratch) {
+        let (n2, dy) = (2 * self.k, self.dy);
+        for q in 0..n2 {
+            sc.narrow[q] = sc.w[q] >= SKIP_SOURCE
+                && (0..n2).any(|s| {
+                    if s == q
+                        || sc.w[s] < SKIP_SOURCE
+                        || self.lognorm[q] - self.lognorm[s] <= NARROW_MARGIN
+                    {
+                        return false;
+                    }
+                    let p = &self.p_inv[s * dy * dy..(s + 1) * dy * dy];
+                    let mut d2 = 0.0;
+                    for t in 0..dy {
+                        let mut v = 0.0;
+                        for r in 0..dy {
+                            v += p[t * dy + r] * (sc.m[q * dy + r] - sc.m[s * dy + r]);
+                        }
+                        d2 += v * v;
+                    }
+                    d2 < NARROW_COVER
+                });
+        }
+    }
+
+    /// terms[e][j] = log w_e + log N_e(y_cj) at the nodes y_cj = m_c + L_c z_j of source c
+    /// under `quad`, for every target e (−∞ for the targets marked in `skip`, if given).
+    #[inline(always)]
+    fn fill_terms(&self, quad: &Quad, c: usize, skip: &[bool], sc: &mut Scratch) {
+        let (dy, nq, n2) = (self.dy, quad.nq, 2 * self.k);
+        let mut b = [0.0f32; 4];
+        for e in 0..n2 {
+            let we = sc.w[e];
+            let row = &mut sc.terms[e * nq..(e + 1) * nq];
+            if we <= 0.0 || skip.get(e) == Some(&true) {
+                row.iter_mut().for_each(|t| *t = f32::NEG_INFINITY);
+                continue;
+            }
+            let p = &self.p_inv[e * dy * dy..(e + 1) * dy * dy];
+            let mut bb = 0.0;
+            for t in 0..dy {
+                let mut s = 0.0;
+                for q in 0..dy {
+                    s += p[t * dy + q] * (sc.m[c * dy + q] - sc.m[e * dy + q]);
+                }
+                b[t] = s as f32;
+                bb += s * s;
+            }
+            let base = (c * n2 + e) * dy * nq;
+            let cz2 = &quad.cz2[(c * n2 + e) * nq..(c * n2 + e + 1) * nq];
+            let off = (sc.head[e] - 0.5 * bb) as f32;
+            if dy == 3 {
+                // The study's future (3 samples): one fused pass.
+                let cz = &quad.cz[base..base + 3 * nq];
+                let (z0, rest) = cz.split_at(nq);
+                let (z1, z2) = rest.split_at(nq);
+                for ((((t, q2), a0), a1), a2) in row.iter_mut().zip(cz2).zip(z0).zip(z1).zip(z2) {
+                    *t = off - 0.5 * q2 - b[0] * a0 - b[1] * a1 - b[2] * a2;
+                }
+            } else {
+                for (j, t) in row.iter_mut().enumerate() {
+                    *t = off - 0.5 * cz2[j];
+                }
+                for (tdim, &bt) in b.iter().enumerate().take(dy) {
+                    let cz = &quad.cz[base + tdim * nq..base + (tdim + 1) * nq];
+                    for (t, z) in row.iter_mut().zip(cz) {
+                        *t -= bt * z;
+                    }
+                }
+            }
+        }
+    }
+
+    /// The correction that narrow component q brings to the other sources (see
+    /// NARROW_MARGIN): Σ_{c not narrow} w_c ∫ N_c (H − H̄) · N_q / Σ_narrow N_n over q's ball,
+    /// and the same for the Hershey–Olsen integrand, H̄ being H of the mixtures without the
+    /// narrow components. The sum over c of w_c N_c is the reduced mixture itself
+    /// (f̄ for f's sources, ḡ for g's).
+    #[inline(always)]
+    fn ball_sums(&self, ball: &Quad, q: usize, narrow: &[bool], sc: &mut Scratch) -> (f64, f64) {
+        self.fill_terms(ball, q, &[], sc);
+        sc.acc.resize(8 * ball.nq, 0.0);
+        // ln det L_q: the ball is in q's whitened coordinates.
+        let ljac = (-self.lognorm[q] - 0.5 * self.dy as f64 * LN_2PI) as f32;
+        kernels::ball_sums(
+            &sc.terms,
+            ball.nq,
+            self.k,
+            narrow,
+            q,
+            &ball.lqw,
+            ljac,
+            &mut sc.acc,
         )
     }
 
@@ -864,22 +942,44 @@ fn binary_entropy_logit(d: f64) -> f64 {
 /// Above this JS (nats) the first quadrature level is always checked against the next.
 const HIGH_JS: f64 = std::f64::consts::LN_2 / 2.0;
 
-/// A source component c is integrated at the nodes of the other mixture's components instead
-/// of its own (∫ N_c H = ∫ other · (N_c H / other), exact for any measure) when the other
-/// mixture is narrower on average: Σ_n w_n log-normaliser_n exceeds c's log-normaliser by more
-/// than this many nats (c's volume e^2.5 = 12 times the other's). A broad component's own
-/// nodes miss the bump that a narrow component of the other mixture puts into H, while
-/// H·N_c/other grows only like log(own/other) away from the other's support, which the
-/// narrow nodes integrate well. On the synthetic-traffic model of the ignored accuracy test
-/// (three narrow conditional components beside a broad one) it took the frames over the bound
-/// from 203 to 21 of 14,972 (worst unchanged, 3.8x; a margin of 1.5 gave 23 but a worst of
-/// 7.2x, on frames whose other mixture holds a broad component too). On the real highD model
-/// no source qualifies (same results, same speed); on models of generated traffic the extra
-/// node sums and the shifted refinement cost about a third of the speed.
-const CROSS_MARGIN: f64 = 2.5;
+/// A component q is *narrow* when its log-normaliser exceeds that of another component s
+/// (of either mixture, both of weight ≥ SKIP_SOURCE) by more than this many nats (q's volume
+/// under e^-2.5 = 1/12 of s's) and q's mean lies within NARROW_COVER of s. Where w_q N_q meets
+/// the rest of the mixtures it puts a thin shell into the integrand H of the broad sources
+/// (several of q's standard deviations out, thinner than the broad sources' node spacing, and
+/// beyond q's own nodes), which no tensor rule of a practical order resolves: on models of
+/// generated traffic the 4- to 16-node rules converged to values 10 % off.
+///
+/// The split: with H̄ the integrand of the mixtures without the narrow components,
+/// ∫ N_c H = ∫ N_c H̄ + ∫ N_c (H − H̄) for every other source c. The first is smooth and
+/// integrated at c's nodes; the second vanishes away from the narrow components (where they
+/// are negligible against the rest) and is integrated over a ball of radius BALL_RADIUS in
+/// each narrow component's whitened coordinates (radial Gauss–Legendre × Lebedev's 14
+/// directions), shared between overlapping balls by N_q / Σ_narrow N_n (a partition of unity).
+/// The narrow components' own integrals use the whole H at their own nodes. The split is exact;
+/// only the rules are approximate. On the K = 4 model of the accuracy test
+/// (`tests/intensity.rs`) it took the frames over the bound from 21 (with the crossing of
+/// broad components onto narrow mixtures that it replaced; 203 with neither) to 0, worst
+/// 0.50x; on the K = 6 model of 10 minutes of generated traffic from 95 to 22 of 9,812 (1 in
+/// 10), worst 6.7x to 4.2x. The rest have components narrow in one direction only (slabs),
+/// which this test of volumes does not take out. The real highD pairs have no narrow
+/// component (same results, same speed).
+const NARROW_MARGIN: f64 = 2.5;
 
-/// Mixtures of up to this many components per side use the crossing of `CROSS_MARGIN`.
-const MAX_CROSS_K: usize = 32;
+/// Squared Mahalanobis distance (under the broad component s) within which a narrow
+/// component's mean counts as lying in s (6 standard deviations).
+const NARROW_COVER: f64 = 36.0;
+
+/// Radius of the ball around a narrow component, in its standard deviations: at 7 its density
+/// is e^-24.5 of its peak, far below the rest of the mixtures for any narrow component.
+const BALL_RADIUS: f64 = 7.0;
+
+/// Gauss–Legendre points in the ball's radius: 6 × 14 = 84 nodes. On the 75 frames of the
+/// generated-traffic model that the split brought within the bound, a NumPy prototype's errors
+/// were mean 0.08, max 0.32 of the bound with this rule, against 0.10 and 0.34 with 8 × 26
+/// nodes (16 radial points changed no frame by more than 0.2 of the bound); 4 × 14 gave a max
+/// of 1.1, 6 directions 0.51.
+const BALL_RADIAL: usize = 6;
 
 /// Sources (components of f or g) lighter than this are not integrated (see
 /// `js_quadrature_body`).
@@ -963,10 +1063,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn broad_source_crossed_onto_a_narrow_mixture() {
+    fn narrow_component_split_out_of_a_broad_one() {
         // f one narrow component; g the same narrow one (slightly moved) and a broad one, as on
-        // models of generated traffic: the broad source's own nodes miss the bump that the
-        // narrow component puts into H, the narrow mixture's nodes (CROSS_MARGIN) do not.
+        // models of generated traffic: the broad source's own nodes miss the shell that the
+        // narrow components put into H; split out (NARROW_MARGIN), the ball around them does
+        // not.
         let diag = |s: f64| vec![s * s, 0.0, 0.0, 0.0, s * s, 0.0, 0.0, 0.0, s * s];
         let cf = vec![diag(0.06), diag(0.4)];
         let cg = vec![diag(0.065), diag(0.4)];
@@ -1007,8 +1108,9 @@ mod tests {
 
     #[test]
     fn vector_and_baseline_builds_agree_bit_for_bit() {
-        // Random 3-D mixtures (K = 4) with fixed covariances; the AVX2 and AVX-512 builds
-        // (where the CPU has them) against the baseline build of the same code.
+        // Random 3-D mixtures (K = 4) with fixed covariances, one of f's components narrow
+        // (NARROW_MARGIN); the AVX2 and AVX-512 builds (where the CPU has them) against the
+        // baseline build of the same code.
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
         let mut cov = |s: f64| {
             let a: Vec<f64> = (0..9).map(|_| rng.random::<f64>() - 0.5).collect();
@@ -1021,7 +1123,8 @@ mod tests {
             }
             c
         };
-        let cf: Vec<Vec<f64>> = (0..4).map(|i| cov(0.05 * (i + 1) as f64)).collect();
+        let mut cf: Vec<Vec<f64>> = (0..4).map(|i| cov(0.05 * (i + 1) as f64)).collect();
+        cf[0].iter_mut().for_each(|v| *v *= 0.004);
         let cg: Vec<Vec<f64>> = (0..4).map(|i| cov(0.2 / (i + 1) as f64)).collect();
         let mut base = MixtureScorer::new(&cf, &cg, 3, JsMethod::default()).unwrap();
         base.simd = Simd::Baseline;
@@ -1042,6 +1145,7 @@ mod tests {
             js: true,
             w2: false,
         };
+        let mut with_narrow = 0;
         for _ in 0..200 {
             let w = |rng: &mut Xoshiro256PlusPlus| {
                 let v: Vec<f64> = (0..4).map(|_| rng.random::<f64>().powi(3) + 1e-9).collect();
@@ -1052,12 +1156,17 @@ mod tests {
             let mf: Vec<f64> = (0..12).map(|_| 2.0 * rng.random::<f64>() - 1.0).collect();
             let mg: Vec<f64> = (0..12).map(|_| 2.0 * rng.random::<f64>() - 1.0).collect();
             let b = base.score(&wf, &mf, &wg, &mg, which, 0, &mut sc).js;
+            with_narrow += sc.narrow.contains(&true) as usize;
             for fast in &builds {
                 let a = fast.score(&wf, &mf, &wg, &mg, which, 0, &mut sc).js;
                 assert_eq!(a.to_bits(), b.to_bits(), "{:?}: {a} vs {b}", fast.simd);
             }
             assert!((0.0..=std::f64::consts::LN_2).contains(&b));
         }
+        assert!(
+            with_narrow > 50,
+            "{with_narrow} of 200 frames had a narrow component"
+        );
     }
 
     #[test]
