@@ -663,8 +663,15 @@ impl MixtureScorer {
             sc.lg.resize(nq, 0.0);
             sc.acc.resize(nq, 0.0);
             sc.acc2.resize(nq, 0.0);
-            kernels::lse_rows(&sc.terms, nq, 0, k, &mut sc.lf, &mut sc.acc);
-            kernels::lse_rows(&sc.terms, nq, k, n2, &mut sc.lg, &mut sc.acc);
+            if masked {
+                // Only the rows left in (the narrow ones are −∞ here).
+                let kept = |r: std::ops::Range<usize>| r.filter(|&e| !narrow[e]);
+                kernels::lse_of(&sc.terms, nq, kept(0..k), &mut sc.lf, &mut sc.acc);
+                kernels::lse_of(&sc.terms, nq, kept(k..n2), &mut sc.lg, &mut sc.acc);
+            } else {
+                kernels::lse_rows(&sc.terms, nq, 0, k, &mut sc.lf, &mut sc.acc);
+                kernels::lse_rows(&sc.terms, nq, k, n2, &mut sc.lg, &mut sc.acc);
+            }
             let (mut acc, mut acc_ho) = kernels::node_sums(
                 &sc.lf[..nq],
                 &sc.lg[..nq],
