@@ -179,7 +179,8 @@ pub fn node_sums(
 /// The sums of a narrow component's ball (`NARROW_MARGIN` in `intensity`), in one pass over
 /// the nodes: with the terms t_e = log w_e N_e at the ball's nodes (rows of `nq`, targets
 /// 0..k of f and k..2k of g), the full mixtures f, g, the reduced ones f̄, ḡ (rows not marked
-/// `narrow`) and the share s = N_q / Σ_narrow N_n of this ball (row `q`), returns
+/// `narrow`) and the share s = Σ_group N_n / Σ_narrow N_n of this ball (the rows marked in
+/// `group`: its narrow component and any it was merged with), returns
 /// Σ_j W_j (f̄ + ḡ) (H(d) − H(d̄)) and Σ_j W_j [f̄ (ho_f(d) − ho_f(d̄)) + ḡ (ho_g(d) − ho_g(d̄))],
 /// d = log f/g, d̄ = log f̄/ḡ, ho_f = log f/m, ho_g = log g/m, W_j = exp(lqw_j + ljac) · s_j
 /// (the ball's rule and Jacobian). All sums share one reference max M_j per node, so every
@@ -193,7 +194,7 @@ pub fn ball_sums(
     nq: usize,
     k: usize,
     narrow: &[bool],
-    q: usize,
+    group: &[bool],
     lqw: &[f32],
     ljac: f32,
     buf: &mut [f32],
@@ -216,14 +217,19 @@ pub fn ball_sums(
     for v in [&mut *sf, &mut *sg, &mut *sfb, &mut *sgb, &mut *sr] {
         v.fill(0.0);
     }
+    xq.fill(0.0);
     for e in 0..2 * k {
         let row = &terms[e * nq..(e + 1) * nq];
-        // This row's exp once (in xq, or in tmp when the row is not q's).
-        let x = if e == q { &mut *xq } else { &mut *tmp };
-        for ((x, t), m) in x.iter_mut().zip(row).zip(mx.iter()) {
+        // This row's exp once.
+        for ((x, t), m) in tmp.iter_mut().zip(row).zip(mx.iter()) {
             *x = exp(t - m);
         }
-        let x = if e == q { &*xq } else { &*tmp };
+        let x = &*tmp;
+        if group[e] {
+            for (s, v) in xq.iter_mut().zip(x) {
+                *s += v;
+            }
+        }
         let full = if e < k { &mut *sf } else { &mut *sg };
         for (s, v) in full.iter_mut().zip(x) {
             *s += v;
@@ -366,7 +372,7 @@ mod tests {
 
     #[test]
     fn ball_sums_match_f64() {
-        // k = 2 per side: f rows 0, 1; g rows 2, 3; rows 1 and 2 narrow, the ball's q = 1.
+        // k = 2 per side: f rows 0, 1; g rows 2, 3; rows 1 and 2 narrow, the ball's group row 1.
         let (n, k) = (32, 2);
         let narrow = [false, true, true, false];
         let terms: Vec<f32> = (0..4 * n)
@@ -382,7 +388,8 @@ mod tests {
             .collect();
         let lqw: Vec<f32> = (0..n).map(|i| -1.0 - 0.1 * i as f32).collect();
         let mut buf = vec![0.0; 8 * n];
-        let (h, o) = ball_sums(&terms, n, k, &narrow, 1, &lqw, -3.0, &mut buf);
+        let group = [false, true, false, false];
+        let (h, o) = ball_sums(&terms, n, k, &narrow, &group, &lqw, -3.0, &mut buf);
         let (mut rh, mut ro) = (0.0, 0.0);
         for j in 0..n {
             let t = |e: usize| (terms[e * n + j] as f64).exp();

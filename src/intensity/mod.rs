@@ -199,6 +199,9 @@ pub struct Scratch {
     head: Vec<f64>,
     /// Components taken out as narrow, this frame (see `NARROW_MARGIN`).
     narrow: Vec<bool>,
+    /// Per narrow component, the one whose ball it shares (itself for a ball's owner).
+    owner: Vec<usize>,
+    group: Vec<bool>,
     /// Their balls' correction (H and Hershey–Olsen sums), once computed this frame.
     ball_sums: Option<(f64, f64)>,
     cost: Vec<f64>,
@@ -239,6 +242,9 @@ pub struct MixtureScorer {
     /// The ball rule around a narrow component (adaptive quadrature, 3-D future; see
     /// `NARROW_MARGIN`).
     ball: Option<Quad>,
+    /// Pairs (p, q) of components whose covariances are alike (MERGE_SD), 2K×2K: q's ball
+    /// may be merged into p's.
+    alike: Vec<bool>,
 }
 
 impl Scorer {
@@ -345,6 +351,7 @@ impl MixtureScorer {
             bures: vec![0.0; k * k],
             simd: Simd::detect(),
             ball: None,
+            alike: Vec::new(),
         };
         let covs: Vec<nalgebra::DMatrix<f64>> = cov_f
             .iter()
@@ -397,6 +404,7 @@ impl MixtureScorer {
             }
             if adaptive && dy == 3 {
                 s.ball = Some(s.layout_ball());
+                s.alike = s.alike_covariances();
             }
         }
         Ok(s)
@@ -456,6 +464,33 @@ impl MixtureScorer {
             })
             .collect();
         q
+    }
+
+    /// Which components' covariances are alike: every standard deviation of q in p's
+    /// principal frame (the generalised eigenvalues of Σ_q against Σ_p) within a factor
+    /// MERGE_SD of p's.
+    fn alike_covariances(&self) -> Vec<bool> {
+        let (n2, dy) = (2 * self.k, self.dy);
+        let mut v = vec![false; n2 * n2];
+        for p in 0..n2 {
+            let pp = nalgebra::DMatrix::from_row_slice(
+                dy,
+                dy,
+                &self.p_inv[p * dy * dy..(p + 1) * dy * dy],
+            );
+            for q in 0..n2 {
+                let lq = nalgebra::DMatrix::from_row_slice(
+                    dy,
+                    dy,
+                    &self.l_y[q * dy * dy..(q + 1) * dy * dy],
+                );
+                let a = &pp * &lq; // P_p L_q: Σ_q in p's whitened frame is a aᵀ
+                let e = nalgebra::SymmetricEigen::new(&a * a.transpose());
+                let lim = MERGE_SD * MERGE_SD;
+                v[p * n2 + q] = e.eigenvalues.iter().all(|&l| l <= lim && l * lim >= 1.0);
+            }
+        }
+        v
     }
 
     /// Lays out a rule with nodes `zs` (nq × dy, standard coordinates, padded) and weights
@@ -702,7 +737,7 @@ impl MixtureScorer {
                 None => {
                     let mut v = (0.0, 0.0);
                     for q in 0..n2 {
-                        if narrow[q] {
+                        if narrow[q] && sc.owner[q] == q {
                             let (h, o) = self.ball_sums(ball, q, &narrow, sc);
                             v.0 += 0.5 * h;
                             v.1 += 0.5 * o;
@@ -748,6 +783,34 @@ impl MixtureScorer {
                     }
                     d2 < NARROW_COVER
                 });
+        }
+        // Narrow components alike in covariance whose means are close share one ball (the
+        // first one's): f's and g's versions of one joint component usually are.
+        sc.owner.clear();
+        sc.owner.resize(n2, usize::MAX);
+        for q in 0..n2 {
+            if !sc.narrow[q] {
+                continue;
+            }
+            sc.owner[q] = q;
+            for p in 0..q {
+                if sc.owner[p] != p || !self.alike[p * n2 + q] {
+                    continue;
+                }
+                let pp = &self.p_inv[p * dy * dy..(p + 1) * dy * dy];
+                let mut d2 = 0.0;
+                for t in 0..dy {
+                    let mut v = 0.0;
+                    for r in 0..dy {
+                        v += pp[t * dy + r] * (sc.m[q * dy + r] - sc.m[p * dy + r]);
+                    }
+                    d2 += v * v;
+                }
+                if d2 < MERGE_D2 {
+                    sc.owner[q] = p;
+                    break;
+                }
+            }
         }
     }
 
@@ -808,18 +871,24 @@ impl MixtureScorer {
     fn ball_sums(&self, ball: &Quad, q: usize, narrow: &[bool], sc: &mut Scratch) -> (f64, f64) {
         self.fill_terms(ball, q, &[], sc);
         sc.acc.resize(8 * ball.nq, 0.0);
+        // The components sharing q's ball.
+        let mut group = std::mem::take(&mut sc.group);
+        group.clear();
+        group.extend(sc.owner.iter().map(|&o| o == q));
         // ln det L_q: the ball is in q's whitened coordinates.
         let ljac = (-self.lognorm[q] - 0.5 * self.dy as f64 * LN_2PI) as f32;
-        kernels::ball_sums(
+        let r = kernels::ball_sums(
             &sc.terms,
             ball.nq,
             self.k,
             narrow,
-            q,
+            &group,
             &ball.lqw,
             ljac,
             &mut sc.acc,
-        )
+        );
+        sc.group = group;
+        r
     }
 
     /// JS by plain Monte Carlo, as in the study.
@@ -976,6 +1045,15 @@ const NARROW_MARGIN: f64 = 2.5;
 /// Squared Mahalanobis distance (under the broad component s) within which a narrow
 /// component's mean counts as lying in s (6 standard deviations).
 const NARROW_COVER: f64 = 36.0;
+
+/// Narrow components whose standard deviations agree within this factor in every direction
+/// (`MixtureScorer::alike_covariances`) and whose means lie within MERGE_D2 of each other
+/// share one ball.
+const MERGE_SD: f64 = 1.5;
+
+/// Squared Mahalanobis distance (under the ball's owner) within which narrow components of
+/// alike covariances share a ball.
+const MERGE_D2: f64 = 1.0;
 
 /// Radius of the ball around a narrow component, in its standard deviations: at 7 its density
 /// is e^-24.5 of its peak, far below the rest of the mixtures for any narrow component.
