@@ -1037,9 +1037,13 @@ const HIGH_JS: f64 = std::f64::consts::LN_2 / 2.0;
 /// (`tests/intensity.rs`) it took the frames over the bound from 21 (with the crossing of
 /// broad components onto narrow mixtures that it replaced; 203 with neither) to 0, worst
 /// 0.50x; on the K = 6 model of 10 minutes of generated traffic from 95 to 22 of 9,812 (1 in
-/// 10), worst 6.7x to 4.2x. The rest have components narrow in one direction only (slabs),
-/// which this test of volumes does not take out. The real highD pairs have no narrow
-/// component (same results, same speed).
+/// 10; 23 with the balls shared, MERGE_SD), worst 6.7x to 4.2x. The rest have components
+/// narrow in one direction only (slabs), which this test of volumes does not take out; there
+/// the tensor rules converge slowly and not monotonically, and both forms can agree on a
+/// wrong value (the worst frame: 0.5246 at 8 nodes with the forms 1e-4 apart, plain rules
+/// 0.5242, 0.5005, 0.4919 at 8, 16, 20 nodes, Monte Carlo with 4·10⁶ draws 0.4841), so the
+/// refinement check does not see them. The real highD pairs have no narrow component (same
+/// results, same speed).
 const NARROW_MARGIN: f64 = 2.5;
 
 /// Squared Mahalanobis distance (under the broad component s) within which a narrow
