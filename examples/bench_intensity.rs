@@ -1,8 +1,9 @@
 //! Benchmark: interaction-intensity scoring speed and EM fit time.
 //!
-//! `cargo run --release --example bench_intensity [-- FRAMES.parquet|pairs_long.csv ...]`
+//! `cargo run --release --example bench_intensity [-- FRAMES.parquet|pairs_long.csv ... [--model MODEL.json]]`
 //! Without inputs it generates a synthetic highD recording. It fits the default model
 //! (K = 6) on up to 50,000 windows and times the fit, then scores every frame on one thread
+//! under that model, or under `--model` (a file of `cf-scan fit`) when given,
 //! (frames/s per core) for w2 alone, js alone (default adaptive quadrature, fixed 3-node
 //! quadrature, and the study's Monte Carlo with 256 draws) and both: the best of seven
 //! passes, and the median, the cases taking turns. `CF_SCAN_BENCH_CASE=<text>` keeps only the
@@ -13,14 +14,20 @@ use std::time::Instant;
 use cf_scan::features::{WindowSpec, training_windows, window_ends, write_cond};
 use cf_scan::ingest::{IngestOptions, read_input, resolve};
 use cf_scan::intensity::{JsMethod, Scorer, Scratch, Which};
-use cf_scan::model::{FitOptions, fit};
+use cf_scan::model::{FitOptions, GmrModel, fit};
 use cf_scan::pairs::Pair;
 
 /// Passes over the frames per case.
 const REPEATS: usize = 7;
 
 fn main() {
-    let args: Vec<std::path::PathBuf> = std::env::args().skip(1).map(Into::into).collect();
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let model = args.iter().position(|a| a == "--model").map(|i| {
+        let path = args.get(i + 1).expect("--model needs a file").clone();
+        args.drain(i..i + 2);
+        GmrModel::read(std::path::Path::new(&path)).expect("model")
+    });
+    let args: Vec<std::path::PathBuf> = args.into_iter().map(Into::into).collect();
     let tmp = std::env::temp_dir().join(format!("cf-scan-bench-int-{}", std::process::id()));
     let inputs = if args.is_empty() {
         let o = cf_scan::synth::SynthOptions {
@@ -54,9 +61,17 @@ fn main() {
         rayon::current_num_threads(),
         rep.mean_log_likelihood
     );
+    // Scored under the model file when given (its window layout, and its time step).
+    let (g, spec, dt) = match &model {
+        Some(m) => (m.gmm().expect("model"), m.spec(), m.dt_s),
+        None => (g, spec, 0.2),
+    };
+    if model.is_some() {
+        println!("scoring under the given model (K = {})", g.weights.len());
+    }
     let mut xs: Vec<f64> = Vec::new();
     for p in &pairs {
-        for i in window_ends(p, &spec, 0.2, false) {
+        for i in window_ends(p, &spec, dt, false) {
             let mut x = vec![0.0; spec.cond_dim()];
             write_cond(p, &spec, i, &mut x);
             xs.extend(x);
