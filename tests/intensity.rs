@@ -271,7 +271,7 @@ fn independent_leader_gives_zero_intensity() {
 ///   7.2x [9, 4.35x]); the rest mixed a narrow and a broad component on the same side;
 /// - narrow components split out of the others' integrands and their shells integrated over a
 ///   ball around each (`NARROW_MARGIN`, which replaced the crossing): 0 frames, worst 0.50x;
-/// - levels 6, 16, 20 instead of 6, 8, 12 (for the K = 6 generated-traffic model, where it took
+/// - levels 6, 16 instead of 6, 8, 12 (for the K = 6 generated-traffic model, where it took
 ///   the frames over from 23 to 3): the same, 0 frames, worst 0.50x.
 ///
 /// Tried and dropped: per half, the cross estimate ∫g·(f/g)·H for ∫f·H chosen by which

@@ -141,13 +141,13 @@ pub enum JsMethod {
     /// also give the Hershey–Olsen form ½E_f[log f/m] + ½E_g[log g/m], which equals the bounded
     /// form ln 2 − E_m[H] exactly but reacts differently to an under-resolved integrand: where
     /// the two disagree by more than a quarter of the accuracy bound max(0.002, 2 %), the frame
-    /// is recomputed with more nodes (nodes + 2, then + 12 and + 16: 6, 16, 20) until they
+    /// is recomputed with more nodes (nodes + 2, then + 12: 6, then 16) until they
     /// agree, or two successive levels agree to that tolerance with the forms within
     /// `CONVERGED_FORMS` tolerances of each other. The jump from 6 to 16 nodes: on the K = 6
     /// model of generated traffic the frames that 6 nodes did not settle (0.6 %) stopped at 8
     /// or 12 nodes on values that both forms agreed on, or that agreed with the level before,
     /// and that were up to 4x the bound off (the tensor rules converge slowly and not
-    /// monotonically there); at 16 and 20 nodes only the sources of weight ≥ `REFINE_WEIGHT`
+    /// monotonically there); at 16 nodes only the sources of weight ≥ `REFINE_WEIGHT`
     /// are integrated again. Above js = ln 2 / 2 (nearly disjoint f and g) the first level is
     /// always checked against the next. Also with `adaptive` (and a future
     /// of 3 samples), a component much narrower than another one it lies in is taken out of
@@ -401,8 +401,8 @@ impl MixtureScorer {
                 // puts into a broad one's integrand. On the synthetic-traffic model the odd
                 // levels of one frame ran 0.18, 0.12, 0.095, 0.082, 0.075, 0.070 (3 to 13
                 // nodes) against 0.058 by Monte Carlo, the even ones 0.053–0.058.
-                // Then straight to 16 and 20 nodes (see `JsMethod::Quadrature`).
-                for extra in [2, 12, 16] {
+                // Then straight to 16 nodes (see `JsMethod::Quadrature`).
+                for extra in [2, 12] {
                     v.push((nodes + extra).min(20));
                 }
                 v.dedup();
@@ -570,7 +570,7 @@ impl MixtureScorer {
         sc.src.resize(n2, (0.0, 0.0));
         for (i, q) in self.levels.iter().enumerate() {
             if i >= 2 {
-                // The large rules (16, 20 nodes) integrate only the sources heavy enough to
+                // The large rule (16 nodes) integrates only the sources heavy enough to
                 // matter; the others keep their values from the level before (see
                 // REFINE_WEIGHT).
                 sc.refine.clear();
@@ -1046,10 +1046,11 @@ fn binary_entropy_logit(d: f64) -> f64 {
     q * (a + sp_neg) + (1.0 - q) * sp_neg
 }
 
-/// Sources lighter than this keep their 6-node values at the 16- and 20-node levels: each
-/// changes the result by at most ½·w times its error at 6 nodes (a fraction of ln 2), under
-/// 1e-4 nats for all of them together on the frames measured, and the large rules cost a
-/// fraction of what they would over every source.
+/// Sources lighter than this keep their 6-node values at the 16-node level: each changes the
+/// result by at most ½·w times its error at 6 nodes (a fraction of ln 2); against refining
+/// every source, at most 8.3e-5 nats on the 98,119 frames of generated traffic (measured with
+/// a 20-node level after the 16), and the large rule costs a fraction of what it would over
+/// every source.
 const REFINE_WEIGHT: f64 = 1e-3;
 
 /// Two successive levels that agree end the refinement only if the forms at the finer one
@@ -1078,15 +1079,16 @@ const HIGH_JS: f64 = std::f64::consts::LN_2 / 2.0;
 /// (`tests/intensity.rs`) it took the frames over the bound from 21 (with the crossing of
 /// broad components onto narrow mixtures that it replaced; 203 with neither) to 0, worst
 /// 0.50x; on the K = 6 model of 10 minutes of generated traffic from 95 to 22 of 9,812 (1 in
-/// 10; 23 with the balls shared, MERGE_SD), worst 6.7x to 4.2x (3, worst 2.0x, with the
+/// 10; 23 with the balls shared, MERGE_SD), worst 6.7x to 4.2x (3, worst 1.85x, with the
 /// refinement's jump from 6 to 16 nodes, see `JsMethod::Quadrature`). The rest have components
 /// narrow in one direction only (slabs), which this test of volumes does not take out; there
 /// the tensor rules converge slowly and not monotonically, and both forms can agree on a
 /// wrong value (the worst frame before the jump: 0.5246 at 8 nodes with the forms 1e-4 apart, plain rules
 /// 0.5242, 0.5005, 0.4919 at 8, 16, 20 nodes, Monte Carlo with 4·10⁶ draws 0.4841), so the
-/// refinement check does not see them. Where the forms still disagree at 20 nodes (27 of
-/// those 9,812 frames), the bounded form, which is reported, was over the bound on 3 against
-/// 4·10⁶-draw Monte Carlo, the mean of the two forms on 11, the Hershey–Olsen form on 24. The
+/// refinement check does not see them. Where the forms still disagreed after 16 and 20 nodes
+/// (27 of those 9,812 frames, with a 20-node level after the 16), the bounded form, which is
+/// reported, was over the bound on 3 against 4·10⁶-draw Monte Carlo, the mean of the two
+/// forms on 11, the Hershey–Olsen form on 24. The
 /// real highD pairs have no narrow component (same results, same speed).
 const NARROW_MARGIN: f64 = 2.5;
 
