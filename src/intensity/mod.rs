@@ -793,7 +793,7 @@ impl MixtureScorer {
     /// while q's mean lies within NARROW_COVER (squared Mahalanobis) of s: the components
     /// whose shell (where w_q N_q meets the rest) s's nodes would under-resolve.
     fn find_narrow(&self, sc: &mut Scratch) {
-        let (n2, dy) = (2 * self.k, self.dy);
+        let n2 = 2 * self.k;
         for q in 0..n2 {
             sc.narrow[q] = sc.w[q] >= SKIP_SOURCE
                 && (0..n2).any(|s| {
@@ -803,16 +803,7 @@ impl MixtureScorer {
                     {
                         return false;
                     }
-                    let p = &self.p_inv[s * dy * dy..(s + 1) * dy * dy];
-                    let mut d2 = 0.0;
-                    for t in 0..dy {
-                        let mut v = 0.0;
-                        for r in 0..dy {
-                            v += p[t * dy + r] * (sc.m[q * dy + r] - sc.m[s * dy + r]);
-                        }
-                        d2 += v * v;
-                    }
-                    d2 < NARROW_COVER
+                    self.mahalanobis2(s, q, &sc.m) < NARROW_COVER
                 });
         }
         // Narrow components alike in covariance whose means are close share one ball (the
@@ -828,21 +819,28 @@ impl MixtureScorer {
                 if sc.owner[p] != p || !self.alike[p * n2 + q] {
                     continue;
                 }
-                let pp = &self.p_inv[p * dy * dy..(p + 1) * dy * dy];
-                let mut d2 = 0.0;
-                for t in 0..dy {
-                    let mut v = 0.0;
-                    for r in 0..dy {
-                        v += pp[t * dy + r] * (sc.m[q * dy + r] - sc.m[p * dy + r]);
-                    }
-                    d2 += v * v;
-                }
-                if d2 < MERGE_D2 {
+                if self.mahalanobis2(p, q, &sc.m) < MERGE_D2 {
                     sc.owner[q] = p;
                     break;
                 }
             }
         }
+    }
+
+    /// Squared Mahalanobis distance of component q's mean from component s's, under s's
+    /// covariance (`m`: the means, 2K × dy).
+    fn mahalanobis2(&self, s: usize, q: usize, m: &[f64]) -> f64 {
+        let dy = self.dy;
+        let p = &self.p_inv[s * dy * dy..(s + 1) * dy * dy];
+        let mut d2 = 0.0;
+        for t in 0..dy {
+            let mut v = 0.0;
+            for r in 0..dy {
+                v += p[t * dy + r] * (m[q * dy + r] - m[s * dy + r]);
+            }
+            d2 += v * v;
+        }
+        d2
     }
 
     /// terms[e][j] = log w_e + log N_e(y_cj) at the nodes y_cj = m_c + L_c z_j of source c
