@@ -156,24 +156,37 @@ pub fn node_sums(
     let (lg, qw, h, o) = (&lg[..n], &qw[..n], &mut h[..n], &mut o[..n]);
     for j in 0..n {
         let d = lf[j] - lg[j];
-        let ad = d.abs();
-        let e = exp(-ad);
-        let sp_small = ln1p(e); // softplus(−|d|)
-        let q = e / (1.0 + e); // σ(−|d|)
-        h[j] = qw[j] * (q * (ad + sp_small) + (1.0 - q) * sp_small);
+        let (ent, sp_small) = entropy_softplus(d);
+        h[j] = qw[j] * ent;
         // softplus(sign·d) = max(sign·d, 0) + softplus(−|d|)
         o[j] = qw[j] * (std::f32::consts::LN_2 - ((sign * d).max(0.0) + sp_small));
     }
-    let (mut acc, mut acc_ho) = ([0.0f64; L], [0.0f64; L]);
-    for (hs, os) in h.chunks_exact(L).zip(o.chunks_exact(L)) {
+    lane_sums(h, o)
+}
+
+/// The binary entropy H(σ(d)) (nats) and softplus(−|d|), in single precision.
+#[inline(always)]
+fn entropy_softplus(d: f32) -> (f32, f32) {
+    let ad = d.abs();
+    let e = exp(-ad);
+    let sp_small = ln1p(e); // softplus(−|d|)
+    let q = e / (1.0 + e); // σ(−|d|)
+    (q * (ad + sp_small) + (1.0 - q) * sp_small, sp_small)
+}
+
+/// Σ a and Σ b (equal lengths, a multiple of L) in f64, in a fixed order of L partial sums:
+/// the same bits whatever build of the loops runs.
+#[inline(always)]
+fn lane_sums(a: &[f32], b: &[f32]) -> (f64, f64) {
+    let (mut sa, mut sb) = ([0.0f64; L], [0.0f64; L]);
+    for (xs, ys) in a.chunks_exact(L).zip(b.chunks_exact(L)) {
         for i in 0..L {
-            acc[i] += hs[i] as f64;
-            acc_ho[i] += os[i] as f64;
+            sa[i] += xs[i] as f64;
+            sb[i] += ys[i] as f64;
         }
     }
-    // A fixed order of the partial sums: deterministic.
     let fold = |a: [f64; L]| ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
-    (fold(acc), fold(acc_ho))
+    (fold(sa), fold(sb))
 }
 
 /// The sums of a narrow component's ball (`NARROW_MARGIN` in `intensity`), in one pass over
@@ -246,17 +259,13 @@ pub fn ball_sums(
         }
     }
     let entropy = |d: f32| -> (f32, f32, f32) {
-        let ad = d.abs();
-        let e = exp(-ad);
-        let sp = ln1p(e); // softplus(−|d|)
-        let p = e / (1.0 + e);
-        let h = p * (ad + sp) + (1.0 - p) * sp;
+        let (h, sp) = entropy_softplus(d);
         // log(f/m) = ln 2 − softplus(−d), log(g/m) = ln 2 − softplus(d)
         let ln2 = std::f32::consts::LN_2;
         (h, ln2 - ((-d).max(0.0) + sp), ln2 - (d.max(0.0) + sp))
     };
     // One flat pass per node (which vectorises; blocks of L lanes here did not), the values
-    // left in mx and sf, then fixed-order partial sums as in `node_sums`. Equal lengths
+    // left in mx and sf, then `lane_sums`. Equal lengths
     // spelled out, so that no bounds check stops the vectoriser.
     let lqw = &lqw[..nq];
     let (sf, sg, sfb, sgb, sr, xq) = (
@@ -278,15 +287,7 @@ pub fn ball_sums(
         mx[j] = (wf + wg) * (h - hb);
         sf[j] = wf * (hof - hofb) + wg * (hog - hogb);
     }
-    let (mut acc_h, mut acc_o) = ([0.0f64; L], [0.0f64; L]);
-    for (hs, os) in mx.chunks_exact(L).zip(sf.chunks_exact(L)) {
-        for i in 0..L {
-            acc_h[i] += hs[i] as f64;
-            acc_o[i] += os[i] as f64;
-        }
-    }
-    let fold = |a: [f64; L]| ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
-    (fold(acc_h), fold(acc_o))
+    lane_sums(mx, sf)
 }
 
 /// Rounds a node count up to a whole number of lanes.

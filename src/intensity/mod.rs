@@ -478,24 +478,22 @@ impl MixtureScorer {
         q
     }
 
+    /// Component c's dy×dy block of `blocks` (`p_inv` or `l_y`, row-major) as a matrix.
+    fn matrix(&self, blocks: &[f64], c: usize) -> nalgebra::DMatrix<f64> {
+        let n = self.dy * self.dy;
+        nalgebra::DMatrix::from_row_slice(self.dy, self.dy, &blocks[c * n..(c + 1) * n])
+    }
+
     /// Which components' covariances are alike: every standard deviation of q in p's
     /// principal frame (the generalised eigenvalues of Σ_q against Σ_p) within a factor
     /// MERGE_SD of p's.
     fn alike_covariances(&self) -> Vec<bool> {
-        let (n2, dy) = (2 * self.k, self.dy);
+        let n2 = 2 * self.k;
         let mut v = vec![false; n2 * n2];
         for p in 0..n2 {
-            let pp = nalgebra::DMatrix::from_row_slice(
-                dy,
-                dy,
-                &self.p_inv[p * dy * dy..(p + 1) * dy * dy],
-            );
+            let pp = self.matrix(&self.p_inv, p);
             for q in 0..n2 {
-                let lq = nalgebra::DMatrix::from_row_slice(
-                    dy,
-                    dy,
-                    &self.l_y[q * dy * dy..(q + 1) * dy * dy],
-                );
+                let lq = self.matrix(&self.l_y, q);
                 let a = &pp * &lq; // P_p L_q: Σ_q in p's whitened frame is a aᵀ
                 let e = nalgebra::SymmetricEigen::new(&a * a.transpose());
                 let lim = MERGE_SD * MERGE_SD;
@@ -514,17 +512,9 @@ impl MixtureScorer {
         let mut cz = vec![0.0; n2 * n2 * dy * nq];
         let mut cz2 = vec![0.0; n2 * n2 * nq];
         for c in 0..n2 {
-            let lc = nalgebra::DMatrix::from_row_slice(
-                dy,
-                dy,
-                &self.l_y[c * dy * dy..(c + 1) * dy * dy],
-            );
+            let lc = self.matrix(&self.l_y, c);
             for e in 0..n2 {
-                let pe = nalgebra::DMatrix::from_row_slice(
-                    dy,
-                    dy,
-                    &self.p_inv[e * dy * dy..(e + 1) * dy * dy],
-                );
+                let pe = self.matrix(&self.p_inv, e);
                 let mce = &pe * &lc;
                 let base = (c * n2 + e) * dy * nq;
                 for j in 0..nq {
@@ -549,7 +539,7 @@ impl MixtureScorer {
 
     /// Quadrature JS with adaptive refinement (see [`JsMethod::Quadrature`]).
     fn js_adaptive(&self, sc: &mut Scratch) -> f64 {
-        let bound = |j: f64| 0.002f64.max(0.02 * j);
+        let bound = audit::js_bound;
         let mut js = 0.0;
         let mut prev = f64::NAN;
         let n2 = 2 * self.k;
