@@ -272,7 +272,10 @@ fn independent_leader_gives_zero_intensity() {
 /// - narrow components split out of the others' integrands and their shells integrated over a
 ///   ball around each (`NARROW_MARGIN`, which replaced the crossing): 0 frames, worst 0.50x;
 /// - levels 6, 16 instead of 6, 8, 12 (for the K = 6 generated-traffic model, where it took
-///   the frames over from 23 to 3): the same, 0 frames, worst 0.50x.
+///   the frames over from 23 to 3): the same, 0 frames, worst 0.50x;
+/// - a last level of 2,048 scrambled Sobol points instead of 16 nodes, and frames with crossing
+///   slabs sent to it from the first level (`SLAB_RATIO`; there: from 3 to 0): the same, 0
+///   frames, worst 0.50x.
 ///
 /// Tried and dropped: per half, the cross estimate ∫g·(f/g)·H for ∫f·H chosen by which
 /// changed less between levels (297, 11.8x: often stable and wrong); multiple-importance

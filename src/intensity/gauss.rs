@@ -63,6 +63,41 @@ pub fn gauss_hermite(n: usize) -> (Vec<f64>, Vec<f64>) {
     )
 }
 
+/// The first `n` points (n ≤ 2^16) of the Owen-scrambled Sobol sequence in `dim` dimensions
+/// (scramble `seed`), mapped through the standard normal quantile: quasi-Monte Carlo nodes
+/// for E[φ(z)], z ~ N(0, I), each of weight 1/n, row-major n × dim. Deterministic: the same
+/// nodes for the same arguments on every machine.
+pub fn sobol_normal(n: usize, dim: usize, seed: u32) -> Vec<f64> {
+    let mut out = Vec::with_capacity(n * dim);
+    for i in 0..n {
+        for d in 0..dim {
+            // The sequence is f32 on the grid k·2^-24, k < 2^24: the cell centres are in (0, 1).
+            let u =
+                sobol_burley::sample(i as u32, d as u32, seed) as f64 + 0.5 / (1u64 << 24) as f64;
+            out.push(normal_quantile(u));
+        }
+    }
+    out
+}
+
+/// The standard normal quantile Φ⁻¹(u) for u in (0, 1), by bisection on Φ(z) = ½ erfc(−z/√2)
+/// (libm's erfc, accurate to an ulp in the tails). Written here because it runs only when a
+/// model's nodes are laid out (a few thousand values), where 64 bisection steps cost nothing
+/// and need no starting guess; no crate in the build offers it.
+pub fn normal_quantile(u: f64) -> f64 {
+    let phi = |z: f64| 0.5 * libm::erfc(-z * std::f64::consts::FRAC_1_SQRT_2);
+    let (mut lo, mut hi) = (-40.0f64, 40.0f64);
+    for _ in 0..64 {
+        let mid = 0.5 * (lo + hi);
+        if phi(mid) < u {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
 /// Gauss–Legendre nodes and weights on [−1, 1], n points, by Golub–Welsch (off-diagonal
 /// k/√(4k² − 1)); the weights sum to 2.
 pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
@@ -157,6 +192,48 @@ mod tests {
             assert!((got - want).abs() < 1e-14, "{got} {want}");
         }
         assert!((avg(&|p| p[2].powi(6)) - 1.0 / 7.0).abs() > 1e-3);
+    }
+
+    #[test]
+    fn normal_quantile_matches_scipy() {
+        // scipy.stats.norm.ppf
+        for (u, z) in [
+            (2.980_232_238_769_531_2e-8, -5.419_983_174_916_869),
+            (0.001, -3.090_232_306_167_813_5),
+            (0.025, -1.959_963_984_540_054),
+            (0.3, -0.524_400_512_708_041),
+            (0.5, 0.0),
+            (0.8, 0.841_621_233_572_914_3),
+            (0.975, 1.959_963_984_540_054),
+            (0.999999, 4.753_424_308_817_087),
+        ] {
+            let got = normal_quantile(u);
+            assert!(
+                (got - z).abs() < 1e-9 * (1.0 + z.abs()),
+                "{u}: {got} against {z}"
+            );
+        }
+    }
+
+    #[test]
+    fn sobol_normal_moments() {
+        // 2048 points in 3-D: the means, variances and covariances of the normal to well
+        // under a plain Monte Carlo error (1/√2048 = 0.022), all nodes finite and distinct.
+        let (n, d) = (2048, 3);
+        let z = sobol_normal(n, d, 7);
+        assert_eq!(z.len(), n * d);
+        assert!(z.iter().all(|v| v.is_finite() && v.abs() < 6.0));
+        for a in 0..d {
+            let mean: f64 = (0..n).map(|i| z[i * d + a]).sum::<f64>() / n as f64;
+            assert!(mean.abs() < 2e-3, "mean {a}: {mean}");
+            for b in 0..d {
+                let c: f64 = (0..n).map(|i| z[i * d + a] * z[i * d + b]).sum::<f64>() / n as f64;
+                let want = if a == b { 1.0 } else { 0.0 };
+                assert!((c - want).abs() < 5e-3, "cov {a} {b}: {c}");
+            }
+        }
+        assert_eq!(z, sobol_normal(n, d, 7));
+        assert_ne!(z, sobol_normal(n, d, 8));
     }
 
     #[test]

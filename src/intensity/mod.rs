@@ -16,7 +16,7 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 
 use crate::model::Gmm;
-use gauss::{bures2, chol, gauss_hermite, gauss_legendre, lebedev14, sub};
+use gauss::{bures2, chol, gauss_hermite, gauss_legendre, lebedev14, sobol_normal, sub};
 
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
 
@@ -141,16 +141,21 @@ pub enum JsMethod {
     /// also give the Hershey–Olsen form ½E_f[log f/m] + ½E_g[log g/m], which equals the bounded
     /// form ln 2 − E_m[H] exactly but reacts differently to an under-resolved integrand: where
     /// the two disagree by more than a quarter of the accuracy bound max(0.002, 2 %), the frame
-    /// is recomputed with more nodes (nodes + 2, then + 12: 6, then 16) until they
-    /// agree, or two successive levels agree to that tolerance with the forms within
-    /// `CONVERGED_FORMS` tolerances of each other. The jump from 6 to 16 nodes: on the K = 6
-    /// model of generated traffic the frames that 6 nodes did not settle (0.6 %) stopped at 8
-    /// or 12 nodes on values that both forms agreed on, or that agreed with the level before,
-    /// and that were up to 4x the bound off (the tensor rules converge slowly and not
-    /// monotonically there); at 16 nodes only the sources of weight ≥ `REFINE_WEIGHT`
-    /// are integrated again. Above js = ln 2 / 2 (nearly disjoint f and g) the first level is
-    /// always checked against the next. Also with `adaptive` (and a future
-    /// of 3 samples), a component much narrower than another one it lies in is taken out of
+    /// is recomputed at the next level (nodes + 2, then a quasi-Monte Carlo rule of `QMC_NODES`
+    /// scrambled Sobol points) until they agree, or two successive levels agree to that
+    /// tolerance with the forms within `CONVERGED_FORMS` tolerances of each other. Why not
+    /// more tensor levels: on the K = 6 model of generated traffic the frames that 6 nodes did
+    /// not settle (0.6 %) stopped at 8 or 12 nodes on values that both forms agreed on, or that
+    /// agreed with the level before, and that were up to 4x the bound off; its broad components
+    /// are slabs (thin in one direction, at different orientations), whose crossings the
+    /// tensor rules of one component resolve slowly and not monotonically (one source's
+    /// integral: 0.2845, 0.3203 at 16 and 24 nodes, 0.3315 by Monte Carlo), while 2,048 Sobol
+    /// points put every heavy source's weighted integral within 6e-4 nats of Monte Carlo.
+    /// Frames where such a crossing lies in a heavy source's integrand (see `SLAB_RATIO`) go
+    /// from the first level straight to the quasi-Monte Carlo one, which integrates only the
+    /// sources of weight ≥ `REFINE_WEIGHT`. Above js = ln 2 / 2 (nearly disjoint f and g) the
+    /// first level is always checked against the next. Also with `adaptive` (and a future of 3
+    /// samples), a component much narrower than another one it lies in is taken out of
     /// the integrands of the others and its effect on them integrated over a ball around it
     /// (see `NARROW_MARGIN`); without it every component is integrated at its own nodes (the
     /// plain tensor rule, which the accuracy audit uses as its reference). The node loops run in
@@ -256,6 +261,8 @@ pub struct MixtureScorer {
     /// Pairs (p, q) of components whose covariances are alike (MERGE_SD), 2K×2K: q's ball
     /// may be merged into p's.
     alike: Vec<bool>,
+    /// Pairs (c, e), 2K×2K, where e is thinner than c in some direction (SLAB_RATIO).
+    thin: Vec<bool>,
 }
 
 impl Scorer {
@@ -363,6 +370,7 @@ impl MixtureScorer {
             simd: Simd::detect(),
             ball: None,
             alike: Vec::new(),
+            thin: Vec::new(),
         };
         let covs: Vec<nalgebra::DMatrix<f64>> = cov_f
             .iter()
@@ -401,10 +409,7 @@ impl MixtureScorer {
                 // puts into a broad one's integrand. On the synthetic-traffic model the odd
                 // levels of one frame ran 0.18, 0.12, 0.095, 0.082, 0.075, 0.070 (3 to 13
                 // nodes) against 0.058 by Monte Carlo, the even ones 0.053–0.058.
-                // Then straight to 16 nodes (see `JsMethod::Quadrature`).
-                for extra in [2, 12] {
-                    v.push((nodes + extra).min(20));
-                }
+                v.push((nodes + 2).min(20));
                 v.dedup();
                 v
             } else {
@@ -414,9 +419,14 @@ impl MixtureScorer {
                 let q = s.layout(n);
                 s.levels.push(q);
             }
+            if adaptive {
+                // Then the quasi-Monte Carlo level (see `JsMethod::Quadrature`).
+                let q = s.layout_qmc(QMC_NODES);
+                s.levels.push(q);
+            }
             if adaptive && dy == 3 {
                 s.ball = Some(s.layout_ball());
-                s.alike = s.alike_covariances();
+                (s.alike, s.thin) = s.alike_covariances();
             }
         }
         Ok(s)
@@ -439,6 +449,18 @@ impl MixtureScorer {
                 r /= nodes;
             }
         }
+        self.layout_nodes(&zs, &qw)
+    }
+
+    /// The quasi-Monte Carlo rule: the first `n` Owen-scrambled Sobol points mapped through
+    /// the normal quantile (`gauss::sobol_normal`, fixed scramble QMC_SEED), weights 1/n.
+    fn layout_qmc(&self, n: usize) -> Quad {
+        let dy = self.dy;
+        let nq = kernels::padded(n);
+        let mut zs = sobol_normal(n, dy, QMC_SEED);
+        zs.resize(nq * dy, 0.0);
+        let mut qw = vec![1.0 / n as f64; n];
+        qw.resize(nq, 0.0);
         self.layout_nodes(&zs, &qw)
     }
 
@@ -487,9 +509,10 @@ impl MixtureScorer {
     /// Which components' covariances are alike: every standard deviation of q in p's
     /// principal frame (the generalised eigenvalues of Σ_q against Σ_p) within a factor
     /// MERGE_SD of p's.
-    fn alike_covariances(&self) -> Vec<bool> {
+    fn alike_covariances(&self) -> (Vec<bool>, Vec<bool>) {
         let n2 = 2 * self.k;
         let mut v = vec![false; n2 * n2];
+        let mut thin = vec![false; n2 * n2];
         for p in 0..n2 {
             let pp = self.matrix(&self.p_inv, p);
             for q in 0..n2 {
@@ -498,9 +521,10 @@ impl MixtureScorer {
                 let e = nalgebra::SymmetricEigen::new(&a * a.transpose());
                 let lim = MERGE_SD * MERGE_SD;
                 v[p * n2 + q] = e.eigenvalues.iter().all(|&l| l <= lim && l * lim >= 1.0);
+                thin[p * n2 + q] = e.eigenvalues.iter().any(|&l| l < SLAB_RATIO * SLAB_RATIO);
             }
         }
-        v
+        (v, thin)
     }
 
     /// Lays out a rule with nodes `zs` (nq × dy, standard coordinates, padded) and weights
@@ -558,9 +582,16 @@ impl MixtureScorer {
         sc.refine.clear();
         sc.src.clear();
         sc.src.resize(n2, (0.0, 0.0));
+        // Crossing slabs (see SLAB_RATIO): no tensor level is trusted, the frame goes from the
+        // first level (which the light sources keep) straight to the quasi-Monte Carlo one.
+        let last = self.levels.len() - 1;
+        let slab = last >= 2 && self.ball.is_some() && self.crossing_slabs(sc);
         for (i, q) in self.levels.iter().enumerate() {
+            if slab && i > 0 && i < last {
+                continue;
+            }
             if i >= 2 {
-                // The large rule (16 nodes) integrates only the sources heavy enough to
+                // The quasi-Monte Carlo rule integrates only the sources heavy enough to
                 // matter; the others keep their values from the level before (see
                 // REFINE_WEIGHT).
                 sc.refine.clear();
@@ -574,7 +605,7 @@ impl MixtureScorer {
             // between them, where both forms can miss alike: there the first level is also
             // checked against the next (convergence), and so on.
             let converged = (bounded - prev).abs() <= tol;
-            let agree = if i == 0 && bounded > HIGH_JS {
+            let agree = if (i == 0 && bounded > HIGH_JS) || (slab && i < last) {
                 false
             } else {
                 forms_agree || (converged && (bounded - ho).abs() <= CONVERGED_FORMS * tol)
@@ -817,6 +848,23 @@ impl MixtureScorer {
         }
     }
 
+    /// Whether a source c of weight ≥ SLAB_SOURCE that is not narrow has in its integrand the
+    /// feature of a component e (weight ≥ SLAB_WEIGHT, not narrow either) that is thin in c's
+    /// frame (`thin`, SLAB_RATIO) and whose mean lies within NARROW_COVER of c's.
+    fn crossing_slabs(&self, sc: &Scratch) -> bool {
+        let n2 = 2 * self.k;
+        (0..n2).any(|c| {
+            sc.w[c] >= SLAB_SOURCE
+                && !sc.narrow[c]
+                && (0..n2).any(|e| {
+                    self.thin[c * n2 + e]
+                        && sc.w[e] >= SLAB_WEIGHT
+                        && !sc.narrow[e]
+                        && self.mahalanobis2(c, e, &sc.m) < NARROW_COVER
+                })
+        })
+    }
+
     /// Squared Mahalanobis distance of component q's mean from component s's, under s's
     /// covariance (`m`: the means, 2K × dy).
     fn mahalanobis2(&self, s: usize, q: usize, m: &[f64]) -> f64 {
@@ -1034,12 +1082,40 @@ fn binary_entropy_logit(d: f64) -> f64 {
     q * (a + sp_neg) + (1.0 - q) * sp_neg
 }
 
-/// Sources lighter than this keep their 6-node values at the 16-node level: each changes the
-/// result by at most ½·w times its error at 6 nodes (a fraction of ln 2); against refining
-/// every source, at most 8.3e-5 nats on the 98,119 frames of generated traffic (measured with
-/// a 20-node level after the 16), and the large rule costs a fraction of what it would over
-/// every source.
+/// Sources lighter than this keep their values of the level before (6 nodes; 4 where a
+/// crossing slab skips it, `SLAB_RATIO`) at the quasi-Monte Carlo level: each changes the
+/// result by at most ½·w times its error there (a fraction of ln 2); against refining every
+/// source, at most 8.3e-5 nats on the 98,119 frames of generated traffic (measured when the
+/// last level was a 16-node tensor rule, with a 20-node level after it), and the large rule
+/// costs a fraction of what it would over every source.
 const REFINE_WEIGHT: f64 = 1e-3;
+
+/// Points of the quasi-Monte Carlo level, the last of the refinement (only the sources of
+/// weight ≥ REFINE_WEIGHT). See `JsMethod::Quadrature`.
+const QMC_NODES: usize = 2048;
+
+/// The Owen scramble of the quasi-Monte Carlo level's Sobol points (any fixed value: the
+/// nodes are part of the model's layout, the same on every run).
+const QMC_SEED: u32 = 0x5eed;
+
+/// A component e is *thin* in a component c's frame when one of its standard deviations there
+/// (the generalised eigenvalues of Σ_e against Σ_c) is under this fraction of c's. Where such
+/// an e that is not narrow (NARROW_MARGIN: a slab, narrow in some directions only) weighs
+/// SLAB_WEIGHT and lies within NARROW_COVER of a source c of weight SLAB_SOURCE, its thin
+/// feature in c's integrand is under-resolved by the tensor rules, which converge on values
+/// off by up to 2x the bound there (on the K = 6 model of generated traffic, whose broad
+/// components are slabs at different orientations: one in the other's frame has standard
+/// deviations 0.17–0.35 of its own); the frame goes from the first level straight to the
+/// quasi-Monte Carlo one. There (1 in 10 of its frames, 9,812) it took the frames over the
+/// bound from 1 (1.02x, the quasi-Monte Carlo level alone) to 0, worst 0.50x; of 3,001 of
+/// those frames it sent 22 on, and about 1 % reached the last level in all.
+const SLAB_RATIO: f64 = 0.4;
+
+/// See SLAB_RATIO.
+const SLAB_WEIGHT: f64 = 0.01;
+
+/// See SLAB_RATIO.
+const SLAB_SOURCE: f64 = 0.01;
 
 /// Two successive levels that agree end the refinement only if the forms at the finer one
 /// are within this many tolerances of each other.
@@ -1068,8 +1144,10 @@ const HIGH_JS: f64 = std::f64::consts::LN_2 / 2.0;
 /// broad components onto narrow mixtures that it replaced; 203 with neither) to 0, worst
 /// 0.50x; on the K = 6 model of 10 minutes of generated traffic from 95 to 22 of 9,812 (1 in
 /// 10; 23 with the balls shared, MERGE_SD), worst 6.7x to 4.2x (3, worst 1.85x, with the
-/// refinement's jump from 6 to 16 nodes, see `JsMethod::Quadrature`). The rest have components
-/// narrow in one direction only (slabs), which this test of volumes does not take out; there
+/// refinement's jump from 6 to 16 nodes, see `JsMethod::Quadrature`; 0, worst 0.50x, with a
+/// quasi-Monte Carlo last level instead and the crossing-slab trigger, `SLAB_RATIO`). Those 3
+/// have components narrow in one direction only (slabs), which this test of volumes does not
+/// take out; there
 /// the tensor rules converge slowly and not monotonically, and both forms can agree on a
 /// wrong value (the worst frame before the jump: 0.5246 at 8 nodes with the forms 1e-4 apart, plain rules
 /// 0.5242, 0.5005, 0.4919 at 8, 16, 20 nodes, Monte Carlo with 4·10⁶ draws 0.4841), so the
@@ -1226,6 +1304,71 @@ mod tests {
         assert!(
             (own_nodes - reference).abs() > bound,
             "{own_nodes} vs {reference}"
+        );
+    }
+
+    #[test]
+    fn crossing_slabs_go_to_the_quasi_monte_carlo_level() {
+        // Two slabs at different orientations (sd 0.09, 0.34, 0.8 along the axes; sd 0.08,
+        // 0.16, 0.9 rotated by Euler xyz 60°, 30°, 45°), as the broad components of the K = 6
+        // model of generated traffic, in both mixtures with other weights and means. Neither
+        // is narrow (log-normalisers 0.75 nats apart). The tensor rules agree with themselves
+        // on a wrong value (a NumPy prototype: 0.1474, 0.1472, 0.1462, 0.1411, 0.1354 at 4, 6,
+        // 8, 16, 24 nodes, against 0.12716 by Monte Carlo with 2·10⁶ draws and 0.1271–0.1272
+        // with 2,048 scrambled Sobol points under four scrambles). Without the crossing-slab
+        // trigger (SLAB_RATIO 0) the default stops at 4 nodes on 0.14743.
+        let a = vec![0.0081, 0.0, 0.0, 0.0, 0.1156, 0.0, 0.0, 0.0, 0.64];
+        let b = vec![
+            0.506_890_081_682_128_3,
+            -0.276_837_5,
+            0.273_917_352_388_675_2,
+            -0.276_837_5,
+            0.167_234_918_317_871_46,
+            -0.142_073_566_983_370_6,
+            0.273_917_352_388_675_2,
+            -0.142_073_566_983_370_6,
+            0.167_875,
+        ];
+        let (cf, cg) = (vec![a.clone(), b.clone()], vec![a, b]);
+        let (wf, wg) = ([0.6, 0.4], [0.3, 0.7]);
+        let mf = [0.0, 0.0, 0.0, 0.1, 0.0, 0.0];
+        let mg = [0.05, 0.1, 0.0, 0.0, 0.05, 0.1];
+        let which = Which {
+            js: true,
+            w2: false,
+        };
+        let mut sc = Scratch::default();
+        let mut js = |m: JsMethod| {
+            MixtureScorer::new(&cf, &cg, 3, m)
+                .unwrap()
+                .score(&wf, &mf, &wg, &mg, which, 3, &mut sc)
+                .js
+        };
+        let reference = js(JsMethod::MonteCarloEntropy {
+            samples: 1_000_000,
+            seed: 5,
+        }); // standard deviation ≤ 3.5e-4 nats
+        let default = js(JsMethod::default());
+        let bound = 0.002f64.max(0.02 * reference);
+        assert!(
+            (reference - 0.12716).abs() < 1.5e-3,
+            "reference {reference}"
+        );
+        for nodes in [6, 16] {
+            let tensor = js(JsMethod::Quadrature {
+                nodes,
+                adaptive: false,
+            });
+            eprintln!("{nodes} nodes: {tensor:.5}");
+            assert!(
+                (tensor - reference).abs() > bound,
+                "{tensor} vs {reference}"
+            );
+        }
+        eprintln!("reference {reference:.5}, default {default:.5}");
+        assert!(
+            (default - reference).abs() < 0.25 * bound,
+            "{default} vs {reference}"
         );
     }
 
