@@ -1,7 +1,8 @@
 //! Accuracy audit of the default JS estimator on real frames: every scored frame (or every
-//! `--every`-th) against the 16-node tensor Gauss–Hermite rule, and against bounded Monte Carlo
-//! with `--mc` draws (default 10⁶) where the two disagree by more than half the bound
-//! max(0.002 nats, 2 %). Exits with status 1 when a frame is off by more than the bound.
+//! `--every`-th) against the 16-node tensor Gauss–Hermite rule and a quasi-Monte Carlo rule
+//! (8,192 Sobol points per component), and against bounded Monte Carlo with `--mc` draws
+//! (default 10⁶) where the three do not all agree to half the bound max(0.002 nats, 2 %)
+//! (`intensity::audit`). Exits with status 1 when a frame is off by more than the bound.
 //!
 //! `cargo run --release --example js_accuracy -- INPUTS... --model MODEL.json [--every N] [--mc N] [--show N]`
 //! (`--show`: how many of the worst frames over the bound to list, default 10)
@@ -104,10 +105,11 @@ fn run() -> Result<(), String> {
     );
     for m in a.misses.iter().take(show) {
         println!(
-            "  frame {:6}: default {:.5}, 16-node {:.5}, reference {:.5} ({:.2} x the bound)",
+            "  frame {:6}: default {:.5}, 16-node {:.5}, quasi-MC {:.5}, reference {:.5} ({:.2} x the bound)",
             m.frame,
             m.estimate,
             m.high_order,
+            m.qmc,
             m.reference,
             m.ratio()
         );

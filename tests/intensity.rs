@@ -252,8 +252,8 @@ fn independent_leader_gives_zero_intensity() {
 }
 
 /// The accuracy bound of issue 3: the default estimator within max(0.002, 2 %) of a
-/// high-order reference on every frame (`intensity::audit`: the 16-node rule, and 10⁶-draw
-/// Monte Carlo where the two disagree), here on a model fitted to synthetic traffic (K = 4,
+/// high-order reference on every frame (`intensity::audit`: the 16-node rule and a
+/// quasi-Monte Carlo rule, and 10⁶-draw Monte Carlo where they do not all agree), here on a model fitted to synthetic traffic (K = 4,
 /// every 3rd frame: 14,972), whose nearly deterministic accelerations give very narrow
 /// conditional components: three narrow ones (log det of the 3×3 covariance −15.5 to −17.7,
 /// about 0.06 m/s² per axis) and one broad (−5.8, 0.4 m/s²). A narrow component puts a thin
@@ -275,7 +275,8 @@ fn independent_leader_gives_zero_intensity() {
 ///   the frames over from 23 to 3): the same, 0 frames, worst 0.50x;
 /// - a last level of 2,048 scrambled Sobol points instead of 16 nodes, and frames with crossing
 ///   slabs sent to it from the first level (`SLAB_RATIO`; there: from 3 to 0): the same, 0
-///   frames, worst 0.50x.
+///   frames, worst 0.50x (also with the audit's second rule, quasi-Monte Carlo, which sent
+///   295 frames to Monte Carlo instead of 233).
 ///
 /// Tried and dropped: per half, the cross estimate ∫g·(f/g)·H for ∫f·H chosen by which
 /// changed less between levels (297, 11.8x: often stable and wrong); multiple-importance
@@ -340,10 +341,11 @@ fn quadrature_accuracy_on_a_fitted_model() {
     .unwrap();
     for m in &a.misses {
         eprintln!(
-            "frame {}: default {:.5} 16-node {:.5} reference {:.5} ({:.2} x)",
+            "frame {}: default {:.5} 16-node {:.5} quasi-MC {:.5} reference {:.5} ({:.2} x)",
             m.frame,
             m.estimate,
             m.high_order,
+            m.qmc,
             m.reference,
             m.ratio()
         );
@@ -398,5 +400,11 @@ fn monte_carlo_handles_long_futures() {
     );
     assert!((r.w2 - 0.5).abs() < 1e-12 && r.js > 0.0 && r.js < 0.1);
     let e = MixtureScorer::new(&c, &c, 5, JsMethod::default()).unwrap_err();
+    assert!(e.contains("at most 4"), "{e}");
+    let qmc = JsMethod::QuasiMonteCarlo {
+        points: 1024,
+        seed: 1,
+    };
+    let e = MixtureScorer::new(&c, &c, 5, qmc).unwrap_err();
     assert!(e.contains("at most 4"), "{e}");
 }

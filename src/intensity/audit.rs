@@ -10,6 +10,13 @@ pub fn js_bound(js: f64) -> f64 {
     0.002f64.max(0.02 * js)
 }
 
+/// Sobol points per component of the audit's quasi-Monte Carlo rule (twice the nodes of the
+/// 16-node tensor rule).
+pub const AUDIT_QMC_POINTS: usize = 8192;
+
+/// Its scramble (not the default estimator's, `QMC_SEED`).
+const AUDIT_QMC_SEED: u32 = 0xa0d17;
+
 /// One frame whose estimate is off by more than the bound.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JsMiss {
@@ -19,7 +26,10 @@ pub struct JsMiss {
     pub estimate: f64,
     /// The 16-node tensor Gauss–Hermite value (nats).
     pub high_order: f64,
-    /// The reference used (nats): the 16-node value, or Monte Carlo where they disagree.
+    /// The quasi-Monte Carlo value (AUDIT_QMC_POINTS Sobol points per component, nats).
+    pub qmc: f64,
+    /// The reference used (nats): the 16-node value, or Monte Carlo where the estimate and
+    /// the two rules do not all agree.
     pub reference: f64,
 }
 
@@ -35,8 +45,8 @@ impl JsMiss {
 pub struct JsAudit {
     /// Frames audited.
     pub frames: usize,
-    /// Frames whose reference is bounded Monte Carlo (the estimate and the 16-node rule
-    /// disagreed by more than half the bound).
+    /// Frames whose reference is bounded Monte Carlo (the estimate, the 16-node rule and the
+    /// quasi-Monte Carlo rule not all within half the bound of each other).
     pub checked_by_mc: usize,
     /// Frames off by more than the bound, worst first.
     pub misses: Vec<JsMiss>,
@@ -50,9 +60,13 @@ pub struct JsAudit {
 
 /// Audits `method` on frames with conditioning vectors `conds` (rows of `cond_dim`, model
 /// order) under the mixture `g` (leader block `s_lead`, future block `y`): the reference is
-/// the 16-node tensor Gauss–Hermite rule (4,096 nodes per component in 3-D) where it agrees
-/// with the estimate to half the bound, else the bounded Monte Carlo form with `mc_samples`
-/// draws from m (standard deviation ≤ 0.35/√n nats: 3.5e-4 at 10⁶), seeded per frame.
+/// the 16-node tensor Gauss–Hermite rule (4,096 nodes per component in 3-D) where it and a
+/// quasi-Monte Carlo rule (AUDIT_QMC_POINTS) both agree with the estimate to half the bound,
+/// else the bounded Monte Carlo form with `mc_samples` draws from m (standard deviation
+/// ≤ 0.35/√n nats: 3.5e-4 at 10⁶), seeded per frame. Two rules, because each can agree with
+/// the estimate on a wrong value where the estimate used the same kind of rule: the tensor
+/// rules where slabs cross (see `JsMethod::Quadrature`), quasi-Monte Carlo on thin features
+/// that few of its points fall on; its scramble differs from the default's last level.
 pub fn audit_js(
     g: &Gmm,
     cond_dim: usize,
@@ -72,6 +86,10 @@ pub fn audit_js(
         nodes: 16,
         adaptive: false,
     })?;
+    let qmc = scorer(JsMethod::QuasiMonteCarlo {
+        points: AUDIT_QMC_POINTS,
+        seed: AUDIT_QMC_SEED,
+    })?;
     let mc = scorer(JsMethod::MonteCarloEntropy {
         samples: mc_samples,
         seed: 1,
@@ -82,8 +100,10 @@ pub fn audit_js(
     for (i, x) in conds.chunks_exact(cond_dim).enumerate() {
         let est = under.score(x, js_only, 0, &mut sc).js;
         let hi = high.score(x, js_only, 0, &mut sc).js;
+        let qm = qmc.score(x, js_only, 0, &mut sc).js;
         let mut reference = hi;
-        if (est - hi).abs() > 0.5 * js_bound(hi) {
+        let half = 0.5 * js_bound(hi);
+        if (est - hi).abs() > half || (est - qm).abs() > half || (hi - qm).abs() > half {
             reference = mc.score(x, js_only, i as u64, &mut sc).js;
             a.checked_by_mc += 1;
         }
@@ -91,6 +111,7 @@ pub fn audit_js(
             frame: i,
             estimate: est,
             high_order: hi,
+            qmc: qm,
             reference,
         };
         let r = miss.ratio();

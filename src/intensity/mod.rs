@@ -168,6 +168,10 @@ pub enum JsMethod {
     /// from m = (f + g) / 2: the integrand lies in [0, ln 2], so the error is at most
     /// 0.35 / sqrt(samples) standard deviations (a reference estimator).
     MonteCarloEntropy { samples: usize, seed: u64 },
+    /// The bounded form by quasi-Monte Carlo at every component: the first `points`
+    /// Owen-scrambled Sobol points (scramble `seed`) per component, no refinement (a reference
+    /// estimator; the accuracy audit's second rule, which fails where the tensor rules do not).
+    QuasiMonteCarlo { points: usize, seed: u32 },
 }
 
 impl Default for JsMethod {
@@ -421,13 +425,22 @@ impl MixtureScorer {
             }
             if adaptive {
                 // Then the quasi-Monte Carlo level (see `JsMethod::Quadrature`).
-                let q = s.layout_qmc(QMC_NODES);
+                let q = s.layout_qmc(QMC_NODES, QMC_SEED);
                 s.levels.push(q);
             }
             if adaptive && dy == 3 {
                 s.ball = Some(s.layout_ball());
                 (s.alike, s.thin) = s.alike_covariances();
             }
+        }
+        if let JsMethod::QuasiMonteCarlo { points, seed } = js {
+            if !(1..=1 << 16).contains(&points) || dy > 4 {
+                return Err(format!(
+                    "quasi-Monte Carlo needs 1..=65536 points and a future of at most 4 samples (got {points}, {dy})"
+                ));
+            }
+            let q = s.layout_qmc(points, seed);
+            s.levels.push(q);
         }
         Ok(s)
     }
@@ -453,11 +466,11 @@ impl MixtureScorer {
     }
 
     /// The quasi-Monte Carlo rule: the first `n` Owen-scrambled Sobol points mapped through
-    /// the normal quantile (`gauss::sobol_normal`, fixed scramble QMC_SEED), weights 1/n.
-    fn layout_qmc(&self, n: usize) -> Quad {
+    /// the normal quantile (`gauss::sobol_normal`, scramble `seed`), weights 1/n.
+    fn layout_qmc(&self, n: usize, seed: u32) -> Quad {
         let dy = self.dy;
         let nq = kernels::padded(n);
-        let mut zs = sobol_normal(n, dy, QMC_SEED);
+        let mut zs = sobol_normal(n, dy, seed);
         zs.resize(nq * dy, 0.0);
         let mut qw = vec![1.0 / n as f64; n];
         qw.resize(nq, 0.0);
@@ -643,7 +656,9 @@ impl MixtureScorer {
     fn score_loaded(&self, which: Which, key: u64, sc: &mut Scratch) -> FrameScore {
         let js = if which.js {
             match self.js {
-                JsMethod::Quadrature { .. } => self.js_adaptive(sc),
+                JsMethod::Quadrature { .. } | JsMethod::QuasiMonteCarlo { .. } => {
+                    self.js_adaptive(sc)
+                }
                 JsMethod::MonteCarlo { samples, seed } => self.js_mc(sc, samples, seed ^ key),
                 JsMethod::MonteCarloEntropy { samples, seed } => {
                     self.js_mc_entropy(sc, samples, seed ^ key)
@@ -1365,7 +1380,16 @@ mod tests {
                 "{tensor} vs {reference}"
             );
         }
-        eprintln!("reference {reference:.5}, default {default:.5}");
+        // The audit's second rule (`audit::AUDIT_QMC_POINTS`) sees the crossing too.
+        let qmc = js(JsMethod::QuasiMonteCarlo {
+            points: audit::AUDIT_QMC_POINTS,
+            seed: 11,
+        });
+        assert!(
+            (qmc - reference).abs() < 0.25 * bound,
+            "{qmc} vs {reference}"
+        );
+        eprintln!("reference {reference:.5}, default {default:.5}, quasi-MC {qmc:.5}");
         assert!(
             (default - reference).abs() < 0.25 * bound,
             "{default} vs {reference}"
