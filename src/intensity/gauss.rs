@@ -218,7 +218,7 @@ mod tests {
     #[test]
     fn sobol_normal_moments() {
         // 2048 points in 3-D: the means, variances and covariances of the normal to well
-        // under a plain Monte Carlo error (1/√2048 = 0.022), all nodes finite and distinct.
+        // under a plain Monte Carlo error (1/√2048 = 0.022), all nodes finite and inside ±6.
         let (n, d) = (2048, 3);
         let z = sobol_normal(n, d, 7);
         assert_eq!(z.len(), n * d);

@@ -170,7 +170,8 @@ pub enum JsMethod {
     MonteCarloEntropy { samples: usize, seed: u64 },
     /// The bounded form by quasi-Monte Carlo at every component: the first `points`
     /// Owen-scrambled Sobol points (scramble `seed`) per component, no refinement (a reference
-    /// estimator; the accuracy audit's second rule, which fails where the tensor rules do not).
+    /// estimator: the accuracy audit's second rule, whose errors lie elsewhere than the tensor
+    /// rules', see `audit::audit_js`).
     QuasiMonteCarlo { points: usize, seed: u32 },
 }
 
