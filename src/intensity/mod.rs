@@ -1279,6 +1279,35 @@ fn entropy_and_softplus(d: f64) -> (f64, f64, f64) {
 mod tests {
     use super::*;
 
+    /// The JS of 3-D mixtures f (covariances `cf`, weights `wf`, means `mf`) and g under a
+    /// method.
+    fn js_3d<'a>(
+        cf: &'a [Vec<f64>],
+        cg: &'a [Vec<f64>],
+        wf: &'a [f64],
+        mf: &'a [f64],
+        wg: &'a [f64],
+        mg: &'a [f64],
+    ) -> impl FnMut(JsMethod) -> f64 + 'a {
+        let which = Which {
+            js: true,
+            w2: false,
+        };
+        let mut sc = Scratch::default();
+        move |m| {
+            MixtureScorer::new(cf, cg, 3, m)
+                .unwrap()
+                .score(wf, mf, wg, mg, which, 3, &mut sc)
+                .js
+        }
+    }
+
+    /// Bounded Monte Carlo, standard deviation ≤ 3.5e-4 nats.
+    const REFERENCE_MC: JsMethod = JsMethod::MonteCarloEntropy {
+        samples: 1_000_000,
+        seed: 5,
+    };
+
     #[test]
     fn narrow_component_split_out_of_a_broad_one() {
         // f one narrow component; g the same narrow one (slightly moved) and a broad one, as on
@@ -1291,21 +1320,8 @@ mod tests {
         let (wf, wg) = ([1.0, 0.0], [0.72, 0.28]);
         let mf = [0.0, 0.0, 0.0, 0.5, 0.5, 0.5];
         let mg = [0.02, 0.01, 0.0, 0.05, 0.0, -0.05];
-        let which = Which {
-            js: true,
-            w2: false,
-        };
-        let mut sc = Scratch::default();
-        let mut js = |m: JsMethod| {
-            MixtureScorer::new(&cf, &cg, 3, m)
-                .unwrap()
-                .score(&wf, &mf, &wg, &mg, which, 3, &mut sc)
-                .js
-        };
-        let reference = js(JsMethod::MonteCarloEntropy {
-            samples: 1_000_000,
-            seed: 5,
-        }); // standard deviation ≤ 3.5e-4 nats
+        let mut js = js_3d(&cf, &cg, &wf, &mf, &wg, &mg);
+        let reference = js(REFERENCE_MC);
         let default = js(JsMethod::default());
         let own_nodes = js(JsMethod::Quadrature {
             nodes: 4,
@@ -1349,21 +1365,8 @@ mod tests {
         let (wf, wg) = ([0.6, 0.4], [0.3, 0.7]);
         let mf = [0.0, 0.0, 0.0, 0.1, 0.0, 0.0];
         let mg = [0.05, 0.1, 0.0, 0.0, 0.05, 0.1];
-        let which = Which {
-            js: true,
-            w2: false,
-        };
-        let mut sc = Scratch::default();
-        let mut js = |m: JsMethod| {
-            MixtureScorer::new(&cf, &cg, 3, m)
-                .unwrap()
-                .score(&wf, &mf, &wg, &mg, which, 3, &mut sc)
-                .js
-        };
-        let reference = js(JsMethod::MonteCarloEntropy {
-            samples: 1_000_000,
-            seed: 5,
-        }); // standard deviation ≤ 3.5e-4 nats
+        let mut js = js_3d(&cf, &cg, &wf, &mf, &wg, &mg);
+        let reference = js(REFERENCE_MC);
         let default = js(JsMethod::default());
         let bound = 0.002f64.max(0.02 * reference);
         assert!(
