@@ -1124,11 +1124,15 @@ const QMC_SEED: u32 = 0x5eed;
 /// deviations 0.17–0.35 of its own); the frame goes from the first level straight to the
 /// quasi-Monte Carlo one. There (1 in 10 of its frames, 9,812) it took the frames over the
 /// bound from 1 (1.02x, the quasi-Monte Carlo level alone) to 0, worst 0.50x; of 3,001 of
-/// those frames it sent 22 on, and about 1 % reached the last level in all.
+/// those frames it sent 22 on, and about 1 % reached the last level in all. On every one of
+/// its 98,119 frames (with SLAB_WEIGHT 0.004): 0 over the bound, worst 0.70x.
 const SLAB_RATIO: f64 = 0.4;
 
-/// See SLAB_RATIO.
-const SLAB_WEIGHT: f64 = 0.01;
+/// See SLAB_RATIO. At 0.01, one of the 98,119 frames of that model (a g source of weight 0.25
+/// with an f slab of weight 0.005 in its integrand, the rest of the mass in narrow components)
+/// stopped at 6 nodes on 0.08008 against 0.07794 (quasi-Monte Carlo with 2^16 points; 1.04x
+/// the bound); at 0.004 it goes on to 0.07845 (0.25x), at no measurable cost in speed.
+const SLAB_WEIGHT: f64 = 0.004;
 
 /// See SLAB_RATIO.
 const SLAB_SOURCE: f64 = 0.01;
