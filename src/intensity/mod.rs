@@ -431,7 +431,7 @@ impl MixtureScorer {
             }
             if adaptive && dy == 3 {
                 s.ball = Some(s.layout_ball());
-                (s.alike, s.thin) = s.alike_covariances();
+                (s.alike, s.thin) = s.compare_covariances();
             }
         }
         if let JsMethod::QuasiMonteCarlo { points, seed } = js {
@@ -520,10 +520,10 @@ impl MixtureScorer {
         nalgebra::DMatrix::from_row_slice(self.dy, self.dy, &blocks[c * n..(c + 1) * n])
     }
 
-    /// Which components' covariances are alike: every standard deviation of q in p's
-    /// principal frame (the generalised eigenvalues of Σ_q against Σ_p) within a factor
-    /// MERGE_SD of p's.
-    fn alike_covariances(&self) -> (Vec<bool>, Vec<bool>) {
+    /// How the components' covariances compare, from the standard deviations of q in p's
+    /// principal frame (the generalised eigenvalues of Σ_q against Σ_p), 2K×2K each: *alike*,
+    /// every one within a factor MERGE_SD of p's; *thin*, some one under SLAB_RATIO of p's.
+    fn compare_covariances(&self) -> (Vec<bool>, Vec<bool>) {
         let n2 = 2 * self.k;
         let mut v = vec![false; n2 * n2];
         let mut thin = vec![false; n2 * n2];
@@ -1183,7 +1183,7 @@ const NARROW_MARGIN: f64 = 2.5;
 const NARROW_COVER: f64 = 36.0;
 
 /// Narrow components whose standard deviations agree within this factor in every direction
-/// (`MixtureScorer::alike_covariances`) and whose means lie within MERGE_D2 of each other
+/// (`MixtureScorer::compare_covariances`) and whose means lie within MERGE_D2 of each other
 /// share one ball.
 const MERGE_SD: f64 = 1.5;
 
@@ -1331,7 +1331,7 @@ mod tests {
             nodes: 4,
             adaptive: false,
         });
-        let bound = 0.002f64.max(0.02 * reference);
+        let bound = audit::js_bound(reference);
         eprintln!("reference {reference:.5}, default {default:.5}, own nodes {own_nodes:.5}");
         assert!(
             (default - reference).abs() < bound,
@@ -1372,7 +1372,7 @@ mod tests {
         let mut js = js_3d(&cf, &cg, &wf, &mf, &wg, &mg);
         let reference = js(REFERENCE_MC);
         let default = js(JsMethod::default());
-        let bound = 0.002f64.max(0.02 * reference);
+        let bound = audit::js_bound(reference);
         assert!(
             (reference - 0.12716).abs() < 1.5e-3,
             "reference {reference}"
