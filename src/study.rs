@@ -288,8 +288,8 @@ pub fn study(
     // Score with the model as written (JSON), so that `cf-scan score`/`simulate --model` on
     // the study's files give the same numbers.
     let model = GmrModel::read(&dir.join("model.json"))?;
-    let scorer =
-        Scorer::for_model(&model, o.js).map_err(|e| Error::input(dir.join("model.json"), e))?;
+    let scorer = Scorer::for_model(&model, o.js)
+        .map_err(|e| Error::input(dir.join("model.json"), e.to_string()))?;
 
     // 4. Score the test pairs (both scores: the subsets carry both).
     let t = Instant::now();

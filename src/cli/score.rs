@@ -92,7 +92,8 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         return Err(Error::Usage("--scores takes js, w2 or js,w2".into()));
     }
     let method = a.js.method(a.seed);
-    let scorer = Scorer::for_model(&model, method).map_err(|e| Error::input(&a.model, e))?;
+    let scorer =
+        Scorer::for_model(&model, method).map_err(|e| Error::input(&a.model, e.to_string()))?;
     let resolved = resolve(&a.inputs)?;
     let mut writer = BatchWriter::create(&a.out, scores_schema(a.emit_features))?;
     let pb = super::progress(quiet, 0, "pairs");

@@ -150,8 +150,8 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
     let opts = a.ingest.options()?;
     model.check_rate(opts.extract.rate_hz)?;
     let spec = model.spec();
-    let scorer =
-        Scorer::for_model(&model, a.js.method(a.seed)).map_err(|e| Error::input(&a.model, e))?;
+    let scorer = Scorer::for_model(&model, a.js.method(a.seed))
+        .map_err(|e| Error::input(&a.model, e.to_string()))?;
     let staging = Staging::new(&a.out, a.force)?;
 
     // The pairs asked for, in the order asked (or input order).

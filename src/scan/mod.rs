@@ -283,8 +283,8 @@ pub fn scan(
     model.check_rate(opts.ingest.extract.rate_hz)?;
     model.write(&dir.join("model.json"))?;
     let spec = model.spec();
-    let scorer =
-        Scorer::for_model(&model, opts.js).map_err(|e| Error::input(dir.join("model.json"), e))?;
+    let scorer = Scorer::for_model(&model, opts.js)
+        .map_err(|e| Error::input(dir.join("model.json"), e.to_string()))?;
     stages.push(("model".into(), t.elapsed().as_secs_f64()));
 
     // ---- 3. score, histograms, ground truth
