@@ -9,8 +9,8 @@
 
 use std::time::Instant;
 
+use cf_scan::ingest::highd::extract::extract;
 use cf_scan::ingest::highd::{Recording, RecordingFiles};
-use cf_scan::pairs::highd::extract;
 use cf_scan::pairs::{ExtractOptions, Rules};
 use cf_scan::synth::{SynthOptions, generate};
 

@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
 
-use crate::output::{AtomicFile, csv_field};
+use crate::io::{AtomicFile, csv_field};
 use crate::{Error, Result};
 
 /// How bin edges are spaced.

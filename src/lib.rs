@@ -1,13 +1,20 @@
 //! cf-scan: finds out when a driver is really reacting to the car ahead.
 //!
-//! The data flow, one module per stage: [`ingest`] reads trajectory data (highD recordings,
-//! processed pair tables, frame tables), [`pairs`] holds the canonical frame table of
-//! leader/follower pairs and the extraction rules, [`features`] cuts them into windows,
-//! [`model`] fits the joint Gaussian mixture, [`intensity`] scores every frame, [`histogram`]
-//! and [`sample`] build population histograms and training subsets, [`output`] writes files
-//! atomically (Parquet, PNG, rerun recordings), [`scan`] runs the whole job, [`control`] holds
-//! the IDM, its Bayesian calibration and closed-loop switching simulation, [`study`] reproduces
-//! the study end to end, and [`synth`] generates synthetic highD recordings with ground truth.
+//! Layers, each importing only from those before it (`docs/architecture.md`):
+//!
+//! 1. [`error`], [`stats`] (quantiles, ranks, ROC AUC), [`linalg`] (Cholesky, triangular
+//!    solve), [`io`] (atomic files, staged output directories, Parquet, rerun files).
+//! 2. [`pairs`]: the canonical frame table of leader/follower pairs, in memory and on disk.
+//! 3. [`ingest`]: each input format with its extraction rules (highD, pair tables, frame
+//!    tables, fleet logs: the fleet format's schema, reader and writer in [`ingest::fleet`]).
+//! 4. [`features`] (windows), [`model`] (the joint Gaussian mixture), [`intensity`] (the
+//!    per-frame scores), [`histogram`] and [`sample`] (population histograms, subsets).
+//! 5. [`control`]: the IDM, its Bayesian calibration and closed-loop switching simulation.
+//! 6. [`synth`]: synthetic highD recordings with ground truth (its drivers use
+//!    [`control::idm`]).
+//! 7. [`report`]: review recordings, figures and tables for people.
+//! 8. [`scan`]: the main job as stages (read → train → score → summarise → merge → sample and
+//!    statistics → write), and [`study`], the study end to end.
 
 // Numeric kernels index several arrays in lockstep; index loops read better there.
 #![allow(clippy::needless_range_loop)]
@@ -18,11 +25,14 @@ pub mod features;
 pub mod histogram;
 pub mod ingest;
 pub mod intensity;
+pub mod io;
+pub mod linalg;
 pub mod model;
-pub mod output;
 pub mod pairs;
+pub mod report;
 pub mod sample;
 pub mod scan;
+pub mod stats;
 pub mod study;
 pub mod synth;
 

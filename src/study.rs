@@ -9,103 +9,29 @@ use std::time::Instant;
 
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
-use rayon::prelude::*;
 
 use crate::control::calibrate::{NAMES, NutsOptions, Prior, Row, Sampling, calibrate};
 use crate::control::policy::Policy;
 use crate::control::simulate::{
-    METRICS, PairSimulation, Policies, Score, SimOptions, Strategy, longest_stretch, simulate_pair,
+    PairSimulation, Policies, Score, SimOptions, Strategy, longest_stretch, simulate_pair,
     switch_params,
 };
 use crate::features::WindowSpec;
-use crate::ingest::{IngestOptions, read_input, resolve};
-use crate::intensity::table::{PairScores, score_pair, scores_batch, scores_schema};
-use crate::intensity::{JsMethod, Scorer, Scratch, Which};
+use crate::ingest::{IngestOptions, Input, resolve};
+use crate::intensity::table::{PairScores, scores_batch, scores_schema};
+use crate::intensity::{JsMethod, Scorer, Which};
+use crate::io::{AtomicFile, BatchWriter, Staging};
 use crate::model::{FitOptions, GmrModel, train as train_model};
-use crate::output::review::path_safe;
-use crate::output::sim_review::SimReviewWriter;
-use crate::output::table::{beats, markdown, summary_text, wins, write_csv};
-use crate::output::{AtomicFile, BatchWriter, FrameWriter, Staging};
+use crate::pairs::FrameWriter;
 use crate::pairs::Pair;
+use crate::report::review::path_safe;
+use crate::report::simulation::write_simulation;
+use crate::report::table::summary_text;
 use crate::sample::{
     Kind, SubsetRows, SubsetSpec, fmt_pct, group_seed, has_next, select, subset_schema,
 };
-use crate::scan::Progress;
+use crate::scan::{BadInput, Progress, Quiet, read_inputs, score_pairs};
 use crate::{Error, Result};
-
-/// Writes `table.md`, `table.csv`, `simulation.rrd` and `simulation.json` into `dir`.
-/// `pairs` must hold every simulated pair; `appendix` (Markdown) follows the tables; `extra`
-/// is merged into `simulation.json`.
-pub fn write_simulation(
-    dir: &Path,
-    pairs: &[&Pair],
-    sims: &[PairSimulation],
-    score: Score,
-    title: &str,
-    appendix: &str,
-    extra: serde_json::Value,
-) -> Result<()> {
-    let md = format!(
-        "{}
-{appendix}",
-        markdown(sims, title)
-    );
-    {
-        let path = dir.join("table.md");
-        let (file, mut h) = AtomicFile::create(&path)?;
-        h.write_all(md.as_bytes())
-            .map_err(|e| Error::io(&path, e))?;
-        drop(h);
-        file.commit()?;
-    }
-    write_csv(&dir.join("table.csv"), sims)?;
-    let mut rr = SimReviewWriter::create(&dir.join("simulation.rrd"), score)?;
-    for s in sims {
-        let p = pairs
-            .iter()
-            .find(|p| p.pair_id == s.pair_id)
-            .ok_or_else(|| Error::Usage(format!("pair `{}` is not loaded", s.pair_id)))?;
-        rr.add_pair(p, s)?;
-    }
-    rr.finish(&md)?;
-    let below_rand: serde_json::Map<String, serde_json::Value> = [Strategy::Hard, Strategy::Soft]
-        .iter()
-        .map(|&a| {
-            let (w, n) = beats(sims, a, Strategy::Rand);
-            (
-                a.name().to_string(),
-                serde_json::json!({"pairs": w, "of": n}),
-            )
-        })
-        .collect();
-    let mut summary = serde_json::json!({
-        "format": "cf-scan/simulation",
-        "version": 1,
-        "score": score,
-        "pairs": sims.iter().map(|s| serde_json::json!({
-            "pair_id": s.pair_id,
-            "stretch": s.stretch,
-            "warmup_samples": s.warmup,
-            "simulated_s": s.simulated_s(),
-            "i0": s.i0,
-            "beta": s.beta,
-            "human_jerk_rms": s.human_jerk_rms,
-        })).collect::<Vec<_>>(),
-        "gap_rmse_below_rand": below_rand,
-        "best_on": METRICS.iter().filter(|m| m.lower_is_better.is_some()).map(|m| {
-            (m.name.to_string(), serde_json::json!(wins(sims, m).into_iter()
-                .map(|(s, n)| (s.name().to_string(), serde_json::json!(n))).collect::<serde_json::Map<_, _>>()))
-        }).collect::<serde_json::Map<_, _>>(),
-    });
-    if let (Some(o), serde_json::Value::Object(e)) = (summary.as_object_mut(), extra) {
-        o.extend(e);
-    }
-    let path = dir.join("simulation.json");
-    let (file, mut h) = AtomicFile::create(&path)?;
-    serde_json::to_writer_pretty(&mut h, &summary).map_err(|e| Error::output(&path, e))?;
-    drop(h);
-    file.commit()
-}
 
 /// Settings of [`study`].
 #[derive(Debug, Clone)]
@@ -184,13 +110,12 @@ pub fn study(
 
     // 1. Pairs, in a fixed order whatever the order of the files.
     let resolved = resolve(inputs)?;
-    progress.start("reading", resolved.inputs.len() as u64);
     let mut pairs: Vec<Pair> = Vec::new();
-    for input in &resolved.inputs {
-        pairs.extend(read_input(input, &o.ingest)?.pairs);
-        progress.inc(1);
-    }
-    progress.finish();
+    let indexed: Vec<(usize, &Input)> = resolved.inputs.iter().enumerate().collect();
+    read_inputs(&indexed, &o.ingest, BadInput::Fail, progress, |p| {
+        pairs.extend_from_slice(p);
+        Ok(())
+    })?;
     pairs.sort_by(|a, b| a.pair_id.cmp(&b.pair_id));
     if let Some(w) = pairs.windows(2).find(|w| w[0].pair_id == w[1].pair_id) {
         return Err(Error::Usage(format!(
@@ -294,16 +219,12 @@ pub fn study(
     // 4. Score the test pairs (both scores: the subsets carry both).
     let t = Instant::now();
     let both = Which { js: true, w2: true };
-    let scored: Vec<PairScores> = test_idx
-        .par_iter()
-        .map_init(Scratch::default, |sc, &i| {
-            score_pair(&scorer, &pairs[i], &o.spec, dt, both, false, sc)
-        })
-        .collect();
+    let test_pairs: Vec<Pair> = test_idx.iter().map(|&i| pairs[i].clone()).collect();
+    let scored: Vec<PairScores> =
+        score_pairs(&scorer, &test_pairs, &o.spec, dt, both, false, &Quiet);
     let score_s = t.elapsed().as_secs_f64();
     // The test pairs' frames, so that `simulate` and `score` can be run on them alone.
     let mut fw = FrameWriter::create(dir.join("frames.parquet"))?;
-    let test_pairs: Vec<Pair> = test_idx.iter().map(|&i| pairs[i].clone()).collect();
     fw.write(&test_pairs)?;
     fw.finish()?;
     let mut sw = BatchWriter::create(dir.join("scores.parquet"), scores_schema(false))?;
@@ -463,7 +384,7 @@ pub fn study(
             let p = &pairs[i];
             txt.push_str(&format!(
                 "{},{r},{},{:.1}\n",
-                crate::output::csv_field(&p.pair_id),
+                crate::io::csv_field(&p.pair_id),
                 p.samples.len(),
                 p.samples.duration_s()
             ));

@@ -71,7 +71,7 @@ fn fit_then_score_is_deterministic_across_threads() {
         "scores depend on the thread count"
     );
 
-    let batches = cf_scan::output::read_batches(&a).unwrap();
+    let batches = cf_scan::io::read_batches(&a).unwrap();
     let mut n = 0;
     for batch in &batches {
         let js = batch

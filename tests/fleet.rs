@@ -7,10 +7,10 @@ mod common;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
+use cf_scan::ingest::fleet::writer::{Encoding, LogLayout, convert_recording};
 use cf_scan::ingest::fleet::{FleetOptions, read_fleet};
 use cf_scan::ingest::highd::{Recording, RecordingFiles};
 use cf_scan::ingest::mcap_file::read_mcap;
-use cf_scan::output::fleet_mcap::{Encoding, LogLayout, convert_recording};
 use cf_scan::pairs::{ExtractOptions, Pair};
 use common::{cf_scan, synth_dir};
 
@@ -61,7 +61,8 @@ fn highd_round_trip_through_mcap_gives_the_same_pairs_and_scores() {
     let tmp = tempfile::tempdir().unwrap();
     let data = synth_dir(tmp.path(), 1.5, 11);
     let rec = recording(&data);
-    let (highd, _) = cf_scan::pairs::highd::extract(&rec, &ExtractOptions::default()).unwrap();
+    let (highd, _) =
+        cf_scan::ingest::highd::extract::extract(&rec, &ExtractOptions::default()).unwrap();
     assert!(highd.len() > 10);
     let layouts = [
         LogLayout::default(),

@@ -308,7 +308,7 @@ fn quadrature_accuracy_on_a_fitted_model() {
         min_duration_s: 10.0,
         ..Default::default()
     };
-    let (pairs, _) = cf_scan::pairs::highd::extract(&rec, &eo).unwrap();
+    let (pairs, _) = cf_scan::ingest::highd::extract::extract(&rec, &eo).unwrap();
     let spec = cf_scan::features::WindowSpec::default();
     let refs: Vec<_> = pairs.iter().collect();
     let data = cf_scan::features::training_windows(&refs, &spec, 0.2);

@@ -8,8 +8,9 @@ use std::path::Path;
 
 use arrow::array::{Array, Float64Array, Int64Array, StringArray};
 use arrow::record_batch::RecordBatch;
-use cf_scan::output::{read_batches, read_frames};
+use cf_scan::io::read_batches;
 use cf_scan::pairs::Pair;
+use cf_scan::pairs::read_frames;
 use common::{cf_scan, synth_dir};
 
 fn col_f64<'a>(b: &'a RecordBatch, n: &str) -> &'a Float64Array {

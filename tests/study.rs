@@ -140,7 +140,7 @@ fn study_writes_table_i_and_simulate_reproduces_it_from_the_policy_files() {
     assert!(md.contains("## RMSE of the gap [m]") && md.contains("**"));
     assert!(md.contains("| π_soft |") && md.contains("Posterior medians"));
     for t in &test {
-        let safe = cf_scan::output::review::path_safe(t);
+        let safe = cf_scan::report::review::path_safe(t);
         for k in ["int", "non", "rand"] {
             let p = out.join("policies").join(&safe).join(format!("{k}.json"));
             let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap();

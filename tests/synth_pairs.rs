@@ -27,11 +27,11 @@ fn frames_agree_with_generator_state() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("removed: class 0, lane_change"), "{stdout}");
 
-    let pairs = cf_scan::output::read_frames(&out).unwrap();
+    let pairs = cf_scan::pairs::read_frames(&out).unwrap();
     assert!(pairs.len() >= 20, "only {} pairs", pairs.len());
 
     // Ground truth: (id, frame) -> (v, a, leader, gap, mode).
-    let gt = cf_scan::output::read_batches(data.join("01_groundtruth.parquet")).unwrap();
+    let gt = cf_scan::io::read_batches(data.join("01_groundtruth.parquet")).unwrap();
     let mut truth: HashMap<(i64, i64), Truth> = HashMap::new();
     for b in &gt {
         let col = |n: &str| b.column_by_name(n).unwrap().clone();

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use cf_scan::control::calibrate::{NAMES, NutsOptions, Prior, calibrate, read_subset};
-use cf_scan::output::AtomicFile;
+use cf_scan::io::AtomicFile;
 use cf_scan::{Error, Result};
 
 #[derive(Debug, clap::Args)]

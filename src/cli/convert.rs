@@ -2,9 +2,9 @@
 
 use std::path::PathBuf;
 
+use cf_scan::ingest::fleet::writer::{Encoding, LogLayout, convert_recording};
 use cf_scan::ingest::highd::Recording;
 use cf_scan::ingest::{Input, resolve};
-use cf_scan::output::fleet_mcap::{Encoding, LogLayout, convert_recording};
 use cf_scan::{Error, Result};
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]

@@ -202,7 +202,7 @@ fn inspect_one(p: &Path, a: &Args) -> Result<()> {
         }
     }
     if name.ends_with(".parquet") {
-        let pairs = cf_scan::output::read_frames(p)?;
+        let pairs = cf_scan::pairs::read_frames(p)?;
         let frames: usize = pairs.iter().map(|q| q.samples.len()).sum();
         println!(
             "frame table {}: {} pairs, {frames} frames",

@@ -3,9 +3,11 @@
 use std::path::PathBuf;
 
 use cf_scan::ingest::pair_table::{ColumnMap, LengthUnit, PositionRef};
-use cf_scan::ingest::{IngestOptions, read_input, resolve};
-use cf_scan::output::{AtomicFile, FrameWriter};
+use cf_scan::ingest::{IngestOptions, Input, resolve};
+use cf_scan::io::AtomicFile;
+use cf_scan::pairs::FrameWriter;
 use cf_scan::pairs::{ExtractOptions, ExtractionSummary, Rules};
+use cf_scan::scan::{BadInput, Outcome, read_inputs};
 use cf_scan::{Error, Result};
 
 /// Ingest options shared by every command that reads trajectory inputs.
@@ -175,35 +177,31 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         min_duration_s: opts.extract.min_duration_s,
         sources: Vec::new(),
     };
-    let mut checks = Vec::new();
     let mut writer = FrameWriter::create(&a.out)?;
+    let bars = super::Bars::new(quiet);
+    let indexed: Vec<(usize, &Input)> = resolved.inputs.iter().enumerate().collect();
+    let reads = read_inputs(&indexed, &opts, BadInput::SkipFleetLogs, &bars, |pairs| {
+        writer.write(pairs)
+    })?;
+    let mut checks = Vec::new();
     let mut failed = 0usize;
-    let pb = super::progress(quiet, resolved.inputs.len() as u64, "inputs");
-    for input in &resolved.inputs {
-        pb.set_message(
-            input
-                .path()
-                .file_name()
-                .map(|n| n.to_string_lossy().to_string())
-                .unwrap_or_default(),
-        );
-        let r = match read_input(input, &opts) {
-            Ok(r) => r,
+    for r in reads {
+        match r.outcome {
+            Outcome::Read {
+                summary: s,
+                checks: c,
+                ..
+            } => {
+                summary.sources.push(s);
+                checks.push((r.path, c));
+            }
             // A fleet holds the odd broken or unrelated log: say which and go on.
-            Err(e) if matches!(input, cf_scan::ingest::Input::Mcap(_)) => {
+            Outcome::Failed(e) => {
                 eprintln!("cf-scan: error: {e}");
                 failed += 1;
-                pb.inc(1);
-                continue;
             }
-            Err(e) => return Err(e),
-        };
-        writer.write(&r.pairs)?;
-        summary.sources.push(r.summary);
-        checks.push((input.path().display().to_string(), r.checks));
-        pb.inc(1);
+        }
     }
-    pb.finish_and_clear();
     let (pairs, frames) = writer.counts();
     writer.finish()?;
     println!("{summary}");

@@ -3,13 +3,12 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use rayon::prelude::*;
-
-use cf_scan::ingest::{read_input, resolve};
-use cf_scan::intensity::table::{PairScores, score_pair, scores_batch, scores_schema};
-use cf_scan::intensity::{JsMethod, Scorer, Scratch, Which};
+use cf_scan::ingest::{Input, resolve};
+use cf_scan::intensity::table::{scores_batch, scores_schema};
+use cf_scan::intensity::{JsMethod, Scorer, Which};
+use cf_scan::io::BatchWriter;
 use cf_scan::model::GmrModel;
-use cf_scan::output::BatchWriter;
+use cf_scan::scan::{BadInput, read_inputs, score_pairs};
 use cf_scan::{Error, Result};
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -96,32 +95,25 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         Scorer::for_model(&model, method).map_err(|e| Error::input(&a.model, e.to_string()))?;
     let resolved = resolve(&a.inputs)?;
     let mut writer = BatchWriter::create(&a.out, scores_schema(a.emit_features))?;
-    let pb = super::progress(quiet, 0, "pairs");
+    let bars = super::Bars::new(quiet);
+    let none = cf_scan::scan::Quiet;
     let t0 = Instant::now();
     let (mut frames, mut pairs) = (0usize, 0usize);
-    for input in &resolved.inputs {
-        let r = read_input(input, &opts)?;
-        pb.inc_length(r.pairs.len() as u64);
-        // Pairs are scored in parallel and collected in input order: the output does not
-        // depend on the number of threads.
-        let scored: Vec<PairScores> = r
-            .pairs
-            .par_iter()
-            .map_init(Scratch::default, |sc, p| {
-                let s = score_pair(&scorer, p, &spec, model.dt_s, which, a.emit_features, sc);
-                pb.inc(1);
-                s
-            })
-            .collect();
+    let indexed: Vec<(usize, &Input)> = resolved.inputs.iter().enumerate().collect();
+    read_inputs(&indexed, &opts, BadInput::Fail, &bars, |input_pairs| {
+        let scored = score_pairs(
+            &scorer,
+            input_pairs,
+            &spec,
+            model.dt_s,
+            which,
+            a.emit_features,
+            &none,
+        );
         frames += scored.iter().map(|s| s.frame.len()).sum::<usize>();
         pairs += scored.len();
-        pb.set_message(format!(
-            "{:.0} frames/s",
-            frames as f64 / t0.elapsed().as_secs_f64()
-        ));
-        writer.write(&scores_batch(&scored, spec.cond_dim(), a.emit_features))?;
-    }
-    pb.finish_and_clear();
+        writer.write(&scores_batch(&scored, spec.cond_dim(), a.emit_features))
+    })?;
     writer.finish()?;
     let secs = t0.elapsed().as_secs_f64();
     println!(

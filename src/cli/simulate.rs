@@ -8,10 +8,10 @@ use cf_scan::control::simulate::{
 };
 use cf_scan::ingest::{read_input, resolve};
 use cf_scan::intensity::Scorer;
+use cf_scan::io::Staging;
 use cf_scan::model::GmrModel;
-use cf_scan::output::Staging;
-use cf_scan::output::review::path_safe;
 use cf_scan::pairs::Pair;
+use cf_scan::report::review::path_safe;
 use cf_scan::{Error, Result};
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -216,7 +216,7 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
     pb.finish_and_clear();
     let secs = t.elapsed().as_secs_f64();
     let refs: Vec<&Pair> = pairs.iter().collect();
-    cf_scan::study::write_simulation(
+    cf_scan::report::simulation::write_simulation(
         &staging.dir,
         &refs,
         &sims,
@@ -233,7 +233,7 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
     staging.commit()?;
     print!(
         "{}",
-        cf_scan::output::table::summary_text(&sims, &strategies)
+        cf_scan::report::table::summary_text(&sims, &strategies)
     );
     println!(
         "{} pairs × {} policies × {} runs: {steps} steps in {secs:.2} s ({:.0} steps/s)",

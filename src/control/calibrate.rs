@@ -434,12 +434,12 @@ fn ess_of(chains: &[Vec<f64>]) -> f64 {
 fn diagnose(chains: &[Vec<f64>], all: &[f64]) -> Diagnostic {
     let mut sorted = all.to_vec();
     sorted.sort_by(f64::total_cmp);
-    let q = |p: f64| crate::scan::stats::quantile_sorted(&sorted, p);
+    let q = |p: f64| crate::stats::quantile_sorted(&sorted, p);
     let n = all.len() as f64;
     let mean = all.iter().sum::<f64>() / n;
     let sd = (all.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
     // Rank-normalise the pooled draws, then split.
-    let ranks = crate::scan::stats::average_ranks(all);
+    let ranks = crate::stats::average_ranks(all);
     let s = all.len() as f64;
     let z: Vec<f64> = ranks
         .iter()
@@ -514,7 +514,7 @@ pub fn read_subset(path: &std::path::Path, pair: Option<&str>) -> Result<Subset>
     let mut rows = Vec::new();
     // Per group (threshold bits): (threshold, min js, max js, min w2, max w2).
     let mut groups: std::collections::BTreeMap<u64, [f64; 5]> = Default::default();
-    for b in crate::output::read_batches(path)? {
+    for b in crate::io::read_batches(path)? {
         let f = |n: &str| -> Result<&Float64Array> {
             b.column_by_name(n)
                 .and_then(|c| c.as_any().downcast_ref::<Float64Array>())
@@ -591,7 +591,7 @@ pub fn read_subset(path: &std::path::Path, pair: Option<&str>) -> Result<Subset>
         th.sort_by(f64::total_cmp);
         Sampling {
             score,
-            threshold: crate::scan::stats::quantile_sorted(&th, 0.5),
+            threshold: crate::stats::quantile_sorted(&th, 0.5),
             groups: th.len(),
         }
     });

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use super::calibrate::{Calibration, NAMES, Sampling};
 use super::idm::Idm;
-use crate::scan::stats::quantile_sorted;
+use crate::stats::quantile_sorted;
 use crate::{Error, Result};
 
 /// Posterior draws of one calibrated IDM policy.

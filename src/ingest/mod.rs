@@ -9,7 +9,7 @@ pub mod pair_table;
 
 use std::path::{Path, PathBuf};
 
-use crate::pairs::highd::ExtractOptions;
+use crate::pairs::ExtractOptions;
 use crate::pairs::{Pair, SourceSummary};
 use crate::{Error, Result};
 use pair_table::{ColumnCheck, ColumnMap, LengthUnit};
@@ -184,7 +184,7 @@ pub fn read_input(input: &Input, opts: &IngestOptions) -> Result<InputResult> {
     match input {
         Input::Highd(files) => {
             let rec = highd::Recording::read(files)?;
-            let (pairs, summary) = crate::pairs::highd::extract(&rec, &opts.extract)?;
+            let (pairs, summary) = crate::ingest::highd::extract::extract(&rec, &opts.extract)?;
             Ok(InputResult {
                 pairs,
                 summary,
@@ -208,7 +208,7 @@ pub fn read_input(input: &Input, opts: &IngestOptions) -> Result<InputResult> {
             })
         }
         Input::FrameTable(p) => {
-            let pairs = crate::output::read_frames(p)?;
+            let pairs = crate::pairs::read_frames(p)?;
             let summary = SourceSummary {
                 source: p.display().to_string(),
                 recording: String::new(),

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use super::csv::{CsvTable, Kind, read_header};
-use crate::pairs::highd::ExtractOptions;
+use crate::pairs::ExtractOptions;
 use crate::pairs::{Pair, Samples, SourceSummary};
 use crate::{Error, Result};
 

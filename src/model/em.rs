@@ -64,35 +64,14 @@ const CHUNK: usize = 512;
 
 /// Cholesky factor (row-major lower triangle, D×D) and log-determinant of a covariance.
 fn cholesky(cov: &[f64], d: usize) -> Option<(Vec<f64>, f64)> {
-    let m = DMatrix::from_row_slice(d, d, cov);
-    let ch = nalgebra::Cholesky::new(m)?;
-    let l = ch.l();
-    let mut out = vec![0.0; d * d];
-    let mut logdet = 0.0;
-    for i in 0..d {
-        for j in 0..=i {
-            out[i * d + j] = l[(i, j)];
-        }
-        logdet += 2.0 * l[(i, i)].ln();
-    }
-    Some((out, logdet))
+    crate::linalg::chol(&DMatrix::from_row_slice(d, d, cov))
 }
 
 /// log N(x; mu, L Lᵀ) with L row-major lower triangular; `z` is scratch of length d.
 #[inline]
 pub(crate) fn log_gauss(x: &[f64], mu: &[f64], l: &[f64], logdet: f64, z: &mut [f64]) -> f64 {
     let d = x.len();
-    let mut q = 0.0;
-    for i in 0..d {
-        let row = &l[i * d..i * d + i];
-        let mut s = x[i] - mu[i];
-        for (lij, zj) in row.iter().zip(z.iter()) {
-            s -= lij * zj;
-        }
-        let zi = s / l[i * d + i];
-        z[i] = zi;
-        q += zi * zi;
-    }
+    let q = crate::linalg::forward_mahalanobis(x, mu, l, z);
     -0.5 * (q + logdet + d as f64 * (2.0 * std::f64::consts::PI).ln())
 }
 

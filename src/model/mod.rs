@@ -7,7 +7,7 @@ pub mod train;
 use std::path::Path;
 
 use crate::features::{Blocks, WindowSpec};
-use crate::output::AtomicFile;
+use crate::io::AtomicFile;
 use crate::{Error, Result};
 
 pub use em::{FitOptions, FitReport, fit, mean_log_likelihood};

@@ -1,10 +1,13 @@
-//! Car-following pairs: the canonical frame table and the rules that extract pairs from
-//! trajectory data.
+//! Car-following pairs: the canonical frame table (in memory and on disk) and the options of
+//! pair extraction shared by every input format. The extraction rules of each format live with
+//! its reader in [`crate::ingest`].
 
-pub mod highd;
+mod extract;
+mod frames;
 mod summary;
 mod table;
 
-pub use highd::{ExtractOptions, Rules};
+pub use extract::{ExtractOptions, Rules};
+pub use frames::{FrameWriter, frame_groups, read_frame_group, read_frames};
 pub use summary::{ExtractionSummary, SourceSummary};
 pub use table::{Pair, Samples, batches_to_pairs, frame_schema, pairs_to_batch};

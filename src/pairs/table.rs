@@ -2,7 +2,7 @@
 //!
 //! The field list, types and units are documented in `schemas/frames.md`. In memory a table is a
 //! list of [`Pair`]s (one car-following pair each, samples in time order); on disk and towards
-//! other tools it is Arrow ([`pairs_to_batch`]) and Parquet ([`crate::output::FrameWriter`]).
+//! other tools it is Arrow ([`pairs_to_batch`]) and Parquet ([`crate::pairs::FrameWriter`]).
 
 use std::sync::Arc;
 

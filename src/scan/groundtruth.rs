@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use arrow::array::{Array, Int64Array, StringArray};
 
-use crate::output::read_batches;
+use crate::io::read_batches;
 use crate::pairs::Pair;
 use crate::{Error, Result};
 

@@ -18,7 +18,7 @@ use arrow::array::{ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray}
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
 
 use crate::ingest::highd::{RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS};
-use crate::output::{AtomicFile, BatchWriter};
+use crate::io::{AtomicFile, BatchWriter};
 use crate::{Error, Result};
 use sim::{Carriageway, DT, Geometry, Scenario};
 
@@ -159,7 +159,7 @@ fn recording(out_dir: &Path, r: usize, opts: &SynthOptions) -> Result<SynthRecor
     let seed = opts
         .seed
         .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        .wrapping_add(r as u64 * 0xD1B5_4A32_D192_ED03);
+        .wrapping_add((r as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
     let geo = Geometry {
         road_len: 1700.0,
         section_start: 650.0,

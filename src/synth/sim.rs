@@ -7,6 +7,7 @@
 //! Written by hand: no Rust crate simulates microscopic traffic with per-driver behaviour modes
 //! and ground truth, which is the point of the generator.
 
+use crate::control::idm::Idm;
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
@@ -120,14 +121,15 @@ pub struct Carriageway {
     order: Vec<Vec<usize>>,
 }
 
+/// The generated drivers' IDM: the desired gap of [`Idm`], with a free-road term bounded below so
+/// that above the desired speed (a bottleneck's lower limit) a driver slows down comfortably, not
+/// at the unbounded rate of the plain IDM free term, and without [`Idm`]'s deceleration floor.
 fn idm(v: f64, v0: f64, gap: Option<(f64, f64)>, t: f64, s0: f64, a: f64, b: f64) -> f64 {
-    // Above the desired speed (a bottleneck's lower limit) slow down comfortably, not at the
-    // unbounded rate of the plain IDM free term.
     let free = (a * (1.0 - (v / v0.max(0.1)).powi(4))).max(-1.5);
     match gap {
         None => free,
         Some((g, dv)) => {
-            let s_star = s0 + (v * t + v * dv / (2.0 * (a * b).sqrt())).max(0.0);
+            let s_star = Idm::new([v0, s0, t, a, b]).desired_gap(v, dv);
             free - a * (s_star / g.max(0.1)).powi(2)
         }
     }

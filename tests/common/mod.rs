@@ -39,7 +39,7 @@ pub fn listing(dir: &Path) -> Vec<String> {
 pub fn read_scores(path: &Path) -> Vec<(String, i64, f64, f64)> {
     use arrow::array::{Array, Float64Array, Int64Array, StringArray};
     let mut rows = Vec::new();
-    for b in cf_scan::output::read_batches(path).unwrap() {
+    for b in cf_scan::io::read_batches(path).unwrap() {
         let col = |n: &str| {
             b.column_by_name(n)
                 .unwrap_or_else(|| panic!("no column {n}"))

@@ -7,7 +7,7 @@ use std::io::Write as _;
 use std::path::Path;
 
 use crate::control::simulate::{METRICS, MetricInfo, PairSimulation, Strategy, mean_sd};
-use crate::output::AtomicFile;
+use crate::io::AtomicFile;
 use crate::{Error, Result};
 
 /// Mean and sd of a metric of one policy on one pair, with the number of runs.
@@ -197,7 +197,7 @@ pub fn write_markdown(path: &Path, sims: &[PairSimulation], title: &str) -> Resu
 pub fn write_csv(path: &Path, sims: &[PairSimulation]) -> Result<()> {
     let (file, mut h) = AtomicFile::create(path)?;
     let mut out = String::from("pair_id,policy,metric,mean,sd,runs\n");
-    let q = crate::output::csv_field;
+    let q = crate::io::csv_field;
     for p in sims {
         for (s, _) in &p.results {
             for m in &METRICS {

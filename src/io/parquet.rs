@@ -11,8 +11,7 @@ use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::properties::WriterProperties;
 
-use super::AtomicFile;
-use crate::pairs::{Pair, batches_to_pairs, frame_schema, pairs_to_batch};
+use crate::io::AtomicFile;
 use crate::{Error, Result};
 
 /// Streams record batches of one schema into a Parquet file that appears only on
@@ -82,44 +81,6 @@ impl BatchWriter {
     }
 }
 
-/// Writes the frame table (see `schemas/frames.md`) one group of pairs at a time, e.g. one
-/// recording at a time: each [`FrameWriter::write`] is one Parquet row group, which
-/// [`read_frame_group`] reads back.
-pub struct FrameWriter {
-    inner: BatchWriter,
-    pairs: usize,
-}
-
-impl FrameWriter {
-    /// Starts writing the frame table to `dest`.
-    pub fn create(dest: impl AsRef<Path>) -> Result<Self> {
-        Ok(FrameWriter {
-            inner: BatchWriter::create_with(dest, frame_schema(), true)?,
-            pairs: 0,
-        })
-    }
-
-    /// Appends the samples of `pairs`.
-    pub fn write(&mut self, pairs: &[Pair]) -> Result<()> {
-        if pairs.is_empty() {
-            return Ok(());
-        }
-        self.pairs += pairs.len();
-        self.inner.write(&pairs_to_batch(pairs))?;
-        self.inner.flush()
-    }
-
-    /// Pairs and rows written so far.
-    pub fn counts(&self) -> (usize, usize) {
-        (self.pairs, self.inner.rows())
-    }
-
-    /// Finishes the file and moves it into place.
-    pub fn finish(self) -> Result<()> {
-        self.inner.finish()
-    }
-}
-
 /// Reads every record batch of a Parquet file.
 pub fn read_batches(path: impl AsRef<Path>) -> Result<Vec<RecordBatch>> {
     let path = path.as_ref();
@@ -132,32 +93,20 @@ pub fn read_batches(path: impl AsRef<Path>) -> Result<Vec<RecordBatch>> {
         .map_err(|e| Error::input(path, format!("corrupt Parquet data: {e}")))
 }
 
-/// Reads a frame table written by `cf-scan pairs`.
-pub fn read_frames(path: impl AsRef<Path>) -> Result<Vec<Pair>> {
-    let path = path.as_ref();
-    batches_to_pairs(&read_batches(path)?, path)
-}
-
-fn open_frames(path: &Path) -> Result<ParquetRecordBatchReaderBuilder<File>> {
+/// Opens a Parquet file for reading (row groups, metadata).
+pub fn open_parquet(path: &Path) -> Result<ParquetRecordBatchReaderBuilder<File>> {
     let file = File::open(path).map_err(|e| Error::io(path, e))?;
     ParquetRecordBatchReaderBuilder::try_new(file)
         .map_err(|e| Error::input(path, format!("not a readable Parquet file: {e}")))
 }
 
-/// Row groups of a frame table (one per [`FrameWriter::write`]).
-pub fn frame_groups(path: impl AsRef<Path>) -> Result<usize> {
-    Ok(open_frames(path.as_ref())?.metadata().num_row_groups())
-}
-
-/// The pairs of row group `i` of a frame table written by [`FrameWriter`].
-pub fn read_frame_group(path: impl AsRef<Path>, i: usize) -> Result<Vec<Pair>> {
-    let path = path.as_ref();
-    let reader = open_frames(path)?
+/// The record batches of row group `i` of a Parquet file.
+pub fn read_row_group(path: &Path, i: usize) -> Result<Vec<RecordBatch>> {
+    let reader = open_parquet(path)?
         .with_row_groups(vec![i])
         .build()
         .map_err(|e| Error::input(path, format!("not a readable Parquet file: {e}")))?;
-    let batches = reader
+    reader
         .collect::<std::result::Result<Vec<_>, _>>()
-        .map_err(|e| Error::input(path, format!("corrupt Parquet data: {e}")))?;
-    batches_to_pairs(&batches, path)
+        .map_err(|e| Error::input(path, format!("corrupt Parquet data: {e}")))
 }

@@ -1,6 +1,8 @@
 //! highD recordings: `NN_tracks.csv`, `NN_tracksMeta.csv` and `NN_recordingMeta.csv`, read with
 //! the official column set and order (highD format, version 1.0).
 
+pub mod extract;
+
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 

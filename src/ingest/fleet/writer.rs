@@ -9,10 +9,10 @@ use std::path::{Path, PathBuf};
 use prost::Message as _;
 use prost_reflect::{DescriptorPool, DynamicMessage, MessageDescriptor, Value};
 
-use super::AtomicFile;
-use crate::ingest::fleet::{EGO_JSON_SCHEMA, OBJECTS_JSON_SCHEMA, file_descriptor_set};
+use super::{EGO_JSON_SCHEMA, OBJECTS_JSON_SCHEMA, file_descriptor_set};
 use crate::ingest::highd::Recording;
-use crate::pairs::highd::{direction_median, flipped};
+use crate::ingest::highd::extract::{direction_median, flipped};
+use crate::io::AtomicFile;
 use crate::{Error, Result};
 
 /// Message encoding of the written logs.

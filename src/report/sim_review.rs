@@ -10,9 +10,9 @@ use rerun::blueprint::{
 };
 
 use super::review::path_safe;
-use super::rrd::RrdFile;
 use crate::Result;
 use crate::control::simulate::{PairSimulation, Score, Strategy};
+use crate::io::rrd::RrdFile;
 use crate::pairs::Pair;
 
 fn color(s: Option<Strategy>) -> [u8; 3] {

@@ -3,6 +3,8 @@
 //! into car-following pairs: the leader is the in-lane object directly ahead of the ego; a pair
 //! is a maximal stretch with the same leader track, resampled by time to the output rate.
 
+pub mod writer;
+
 use std::path::Path;
 
 use prost_reflect::{DescriptorPool, DynamicMessage, MessageDescriptor, Value};
@@ -114,8 +116,9 @@ pub fn file_descriptor_set() -> Vec<u8> {
 }
 
 /// JSON Schemas of the two messages for the `json` encoding (schemas/fleet-*.schema.json).
-pub const EGO_JSON_SCHEMA: &str = include_str!("../../schemas/fleet-ego-state.schema.json");
-pub const OBJECTS_JSON_SCHEMA: &str = include_str!("../../schemas/fleet-object-list.schema.json");
+pub const EGO_JSON_SCHEMA: &str = include_str!("../../../schemas/fleet-ego-state.schema.json");
+pub const OBJECTS_JSON_SCHEMA: &str =
+    include_str!("../../../schemas/fleet-object-list.schema.json");
 
 /// One decoded message, whatever its encoding.
 enum Msg {
@@ -956,7 +959,7 @@ mod tests {
     /// `schemas/fleet.proto`.
     #[test]
     fn descriptor_matches_the_proto_file() {
-        let proto = include_str!("../../schemas/fleet.proto");
+        let proto = include_str!("../../../schemas/fleet.proto");
         let pool = DescriptorPool::decode(file_descriptor_set().as_slice()).unwrap();
         let mut current: Option<MessageDescriptor> = None;
         let mut seen = 0;

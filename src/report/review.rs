@@ -24,7 +24,7 @@ use rerun::blueprint::{
     TimePanel, TimeSeriesView, Vertical,
 };
 
-use super::rrd::RrdFile;
+use crate::io::rrd::RrdFile;
 
 use crate::Result;
 use crate::histogram::{Bins, Histogram};

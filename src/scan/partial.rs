@@ -1,0 +1,235 @@
+//! The summarise and merge stages: the scores of one part of a scan (some of its inputs) become
+//! a [`Partial`], and partials merge into the partial of all inputs.
+//!
+//! A partial keeps, per input in input order, what reading it gave, where its pairs are in the
+//! part's frame table, each pair's scores and which frames may enter a subset, and the
+//! ground-truth labels of its frames; and for the whole part the histogram counts over bins fixed
+//! by the model. Merging sorts the inputs by their index in the whole run's input list and adds
+//! the counts, so merging the partials of any split of the inputs gives exactly the partial of
+//! one run over all of them: every later figure is computed from the merged partial in the same
+//! order as in a single run.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use crate::histogram::HistogramSet;
+use crate::intensity::table::PairScores;
+use crate::intensity::{Scorer, Which};
+use crate::model::GmrModel;
+use crate::pairs::{frame_groups, read_frame_group};
+use crate::sample::has_next;
+use crate::{Error, Result};
+
+use super::groundtruth::{self, GroundTruth, Mode};
+use super::read::{InputRead, Outcome};
+use super::score::score_pairs;
+use super::{Progress, make_bins};
+
+/// One scored pair.
+#[derive(Debug, Clone)]
+pub struct Scored {
+    pub scores: PairScores,
+    /// Whether each scored frame has a next sample one period later (needed by the subsets).
+    pub eligible: Vec<bool>,
+}
+
+/// Scores of ground-truth frames (synthetic recordings only), by the follower's mode over the
+/// future window.
+#[derive(Debug, Clone, Default)]
+pub struct Labels {
+    pub js_reacting: Vec<f64>,
+    pub js_drifting: Vec<f64>,
+    pub w2_reacting: Vec<f64>,
+    pub w2_drifting: Vec<f64>,
+}
+
+impl Labels {
+    fn extend(&mut self, o: &Labels) {
+        self.js_reacting.extend_from_slice(&o.js_reacting);
+        self.js_drifting.extend_from_slice(&o.js_drifting);
+        self.w2_reacting.extend_from_slice(&o.w2_reacting);
+        self.w2_drifting.extend_from_slice(&o.w2_drifting);
+    }
+}
+
+/// One input of a partial.
+#[derive(Debug, Clone)]
+pub struct InputPart {
+    pub read: InputRead,
+    /// Where its pairs are: (index into [`Partial::frame_tables`], row group).
+    pub group: Option<(usize, usize)>,
+    /// Its pairs, in frame-table order.
+    pub scored: Vec<Scored>,
+    pub labels: Labels,
+}
+
+/// The mergeable result of scoring some inputs of a scan.
+#[derive(Debug, Clone)]
+pub struct Partial {
+    /// Frame tables holding the pairs (one for a single part).
+    pub frame_tables: Vec<PathBuf>,
+    /// In increasing input index.
+    pub inputs: Vec<InputPart>,
+    /// js and w2 counts over the bins of [`make_bins`].
+    pub hist: HistogramSet,
+}
+
+impl Partial {
+    /// The scored pairs of every input, in input order.
+    pub fn scored(&self) -> impl Iterator<Item = &Scored> {
+        self.inputs.iter().flat_map(|i| &i.scored)
+    }
+
+    /// Scored pairs.
+    pub fn pair_count(&self) -> usize {
+        self.inputs.iter().map(|i| i.scored.len()).sum()
+    }
+
+    /// Pairs and frame-table rows read.
+    pub fn counts(&self) -> (usize, usize) {
+        self.inputs
+            .iter()
+            .map(|i| match i.read.outcome {
+                Outcome::Read { pairs, rows, .. } => (pairs, rows),
+                Outcome::Failed(_) => (0, 0),
+            })
+            .fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+    }
+
+    /// Ground-truth labels of all inputs, in input order.
+    pub fn labels(&self) -> Labels {
+        let mut l = Labels::default();
+        for i in &self.inputs {
+            l.extend(&i.labels);
+        }
+        l
+    }
+}
+
+/// Scores the pairs of `reads` (in the frame table `frames`, one row group per input with
+/// pairs, as the read stage wrote it) under `model` and summarises them into a partial.
+pub fn summarise(
+    reads: Vec<InputRead>,
+    frames: &Path,
+    model: &GmrModel,
+    scorer: &Scorer,
+    bins: &super::BinOptions,
+    progress: &dyn Progress,
+) -> Result<Partial> {
+    let spec = model.spec();
+    let (js_bins, w2_bins) = make_bins(bins, model)?;
+    let mut hist = HistogramSet::new(vec![
+        ("js".into(), js_bins, "nats".into()),
+        ("w2".into(), w2_bins, "m/s²".into()),
+    ]);
+    let which = Which { js: true, w2: true };
+    let groups = frame_groups(frames)?;
+    let with_pairs = reads.iter().filter(|r| r.pairs() > 0).count();
+    if groups != with_pairs {
+        return Err(Error::input(
+            frames,
+            format!("{groups} row groups for {with_pairs} inputs with pairs"),
+        ));
+    }
+    let mut gt_cache: HashMap<String, Option<GroundTruth>> = HashMap::new();
+    progress.start("score", reads.iter().map(|r| r.pairs() as u64).sum());
+    let mut gi = 0usize;
+    let mut inputs = Vec::with_capacity(reads.len());
+    for read in reads {
+        let mut part = InputPart {
+            read,
+            group: None,
+            scored: Vec::new(),
+            labels: Labels::default(),
+        };
+        if part.read.pairs() > 0 {
+            let pairs = read_frame_group(frames, gi)?;
+            let res = score_pairs(scorer, &pairs, &spec, model.dt_s, which, false, progress);
+            for (p, s) in pairs.iter().zip(res) {
+                hist.add_many(&p.source, &p.recording, &[&s.js, &s.w2]);
+                let gt = gt_cache
+                    .entry(p.source.clone())
+                    .or_insert_with(|| {
+                        groundtruth::sidecar(Path::new(&p.source))
+                            .and_then(|f| GroundTruth::read(&f).ok())
+                    })
+                    .as_ref();
+                if let Some(gt) = gt {
+                    for (k, &i) in s.sample.iter().enumerate() {
+                        let (js, w2) = match gt.future_mode(p, i, spec.future) {
+                            Some(Mode::Reacting) => {
+                                (&mut part.labels.js_reacting, &mut part.labels.w2_reacting)
+                            }
+                            Some(Mode::Drifting) => {
+                                (&mut part.labels.js_drifting, &mut part.labels.w2_drifting)
+                            }
+                            _ => continue,
+                        };
+                        js.push(s.js[k]);
+                        w2.push(s.w2[k]);
+                    }
+                }
+                let eligible = s
+                    .sample
+                    .iter()
+                    .map(|&i| has_next(p, i, model.dt_s))
+                    .collect();
+                part.scored.push(Scored {
+                    scores: s,
+                    eligible,
+                });
+            }
+            part.group = Some((0, gi));
+            gi += 1;
+        }
+        inputs.push(part);
+    }
+    progress.finish();
+    Ok(Partial {
+        frame_tables: vec![frames.to_path_buf()],
+        inputs,
+        hist,
+    })
+}
+
+/// Merges the partials of disjoint parts of one run (scored under one model with the same bin
+/// options) into the partial of all their inputs.
+pub fn merge(parts: Vec<Partial>) -> Result<Partial> {
+    let mut parts = parts.into_iter();
+    let mut out = parts
+        .next()
+        .ok_or_else(|| Error::Usage("no partial to merge".into()))?;
+    for p in parts {
+        if p.hist.scores != out.hist.scores {
+            return Err(Error::Usage(
+                "partials with different histogram bins (scored under different models or bin options) cannot be merged".into(),
+            ));
+        }
+        for (g, hs) in p.hist.groups {
+            match out.hist.groups.get_mut(&g) {
+                Some(mine) => mine.iter_mut().zip(&hs).for_each(|(a, b)| a.merge(b)),
+                None => {
+                    out.hist.groups.insert(g, hs);
+                }
+            }
+        }
+        let off = out.frame_tables.len();
+        out.frame_tables.extend(p.frame_tables);
+        out.inputs.extend(p.inputs.into_iter().map(|mut i| {
+            i.group = i.group.map(|(t, g)| (t + off, g));
+            i
+        }));
+    }
+    out.inputs.sort_by_key(|i| i.read.index);
+    if let Some(w) = out
+        .inputs
+        .windows(2)
+        .find(|w| w[0].read.index == w[1].read.index)
+    {
+        return Err(Error::Usage(format!(
+            "input {} ({}) is in two partials",
+            w[0].read.index, w[0].read.path
+        )));
+    }
+    Ok(out)
+}

@@ -1,0 +1,421 @@
+//! `summary.json` of a scan (`schemas/scan-summary.md`) and the short printed summary.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde_json::{Value, json};
+
+use crate::model::{GmrModel, Trial};
+use crate::pairs::ExtractionSummary;
+use crate::report::review::path_safe;
+use crate::sample::{Kind, Per};
+use crate::stats;
+
+use super::findings::Findings;
+use super::partial::Partial;
+use super::read::Outcome;
+use super::{BinOptions, ScanOptions};
+
+/// What the summary says about the run besides the partial and findings.
+pub struct RunInfo<'a> {
+    /// The inputs as given.
+    pub inputs: &'a [PathBuf],
+    /// Files of named directories that were passed over, with the reason.
+    pub skipped: &'a [(PathBuf, String)],
+    pub model: &'a GmrModel,
+    /// EM trials (empty for a model read from a file).
+    pub trials: &'a [Trial],
+    /// Where the model came from, in words.
+    pub model_from: &'a str,
+    /// Seconds spent scoring.
+    pub score_secs: f64,
+}
+
+/// The extraction summary of the inputs that were read, in input order.
+pub fn extraction(part: &Partial, opts: &ScanOptions) -> ExtractionSummary {
+    ExtractionSummary {
+        rules: opts.ingest.extract.rules.name().into(),
+        rate_hz: opts.ingest.extract.rate_hz,
+        min_duration_s: opts.ingest.extract.min_duration_s,
+        sources: part
+            .inputs
+            .iter()
+            .filter_map(|i| match &i.read.outcome {
+                Outcome::Read { summary, .. } => Some(summary.clone()),
+                Outcome::Failed(_) => None,
+            })
+            .collect(),
+    }
+}
+
+/// The inputs that could not be read: (path, error).
+pub fn failed(part: &Partial) -> Vec<(&str, &str)> {
+    part.inputs
+        .iter()
+        .filter_map(|i| match &i.read.outcome {
+            Outcome::Failed(e) => Some((i.read.path.as_str(), e.as_str())),
+            Outcome::Read { .. } => None,
+        })
+        .collect()
+}
+
+fn quant(v: &[f64]) -> Value {
+    let qs = [0.01, 0.05, 0.25, 0.5, 0.75, 0.95, 0.99];
+    let mut m = serde_json::Map::new();
+    for q in qs {
+        m.insert(
+            format!("p{}", (q * 100.0) as u32),
+            json!(stats::quantile_sorted(v, q)),
+        );
+    }
+    m.insert("max".into(), json!(v.last().copied().unwrap_or(f64::NAN)));
+    m.insert(
+        "mean".into(),
+        json!(v.iter().sum::<f64>() / v.len().max(1) as f64),
+    );
+    Value::Object(m)
+}
+
+fn frac_at_least(v: &[f64], th: f64) -> f64 {
+    let n = v.len() - v.partition_point(|&x| x < th);
+    n as f64 / v.len().max(1) as f64
+}
+
+fn auc(f: &Findings) -> Value {
+    let l = &f.labels;
+    if l.js_reacting.is_empty() && l.js_drifting.is_empty() {
+        return Value::Null;
+    }
+    json!({
+        "what": "how well each score separates ground-truth reacting frames (positive) from drifting frames, by the follower's mode over the future window",
+        "reacting_frames": l.js_reacting.len(),
+        "drifting_frames": l.js_drifting.len(),
+        "js": stats::roc_auc(&l.js_reacting, &l.js_drifting),
+        "w2": stats::roc_auc(&l.w2_reacting, &l.w2_drifting),
+    })
+}
+
+fn subsets_json(f: &Findings, rows: &[usize], opts: &ScanOptions) -> Vec<Value> {
+    let mut out = Vec::new();
+    for ((sp, n), sel) in f.specs.iter().zip(rows).zip(&f.selections) {
+        let ths: Vec<f64> = sel.iter().filter_map(|s| s.threshold).collect();
+        out.push(json!({
+            "file": format!("subsets/{}.parquet", sp.stem()),
+            "kind": sp.kind,
+            "percent": if sp.kind == Kind::Random { 2.0 * sp.pct } else { sp.pct },
+            "rows": n,
+            "of_eligible_frames": f.eligible_sorted.len(),
+            "threshold": match (opts.per, sp.kind) {
+                (_, Kind::Random) => Value::Null,
+                (Per::Population, _) => json!(ths.first()),
+                (Per::Pair, _) => {
+                    let mut t = ths.clone();
+                    t.sort_by(f64::total_cmp);
+                    json!({"per_pair_min": t.first(), "per_pair_median": stats::quantile_sorted(&t, 0.5), "per_pair_max": t.last()})
+                }
+            },
+        }));
+    }
+    out
+}
+
+fn histograms_json(part: &Partial, b: &BinOptions) -> Value {
+    let (js, w2) = (&part.hist.scores[0].1, &part.hist.scores[1].1);
+    json!({
+        "bins": b.bins,
+        "scale": js.scale,
+        "js_range": [js.edges[0], js.edges[js.len()]],
+        "w2_range": [w2.edges[0], w2.edges[w2.len()]],
+    })
+}
+
+/// The summary of a scan, up to the review (stage timings and the file list come last).
+pub fn summary_json(
+    part: &Partial,
+    f: &Findings,
+    subset_rows: &[usize],
+    run: &RunInfo,
+    opts: &ScanOptions,
+) -> Value {
+    let scored: Vec<_> = part.scored().collect();
+    let mut review_ids: Vec<(usize, &String)> = f.review.iter().map(|(i, r)| (*i, r)).collect();
+    review_ids.sort_unstable();
+    let review_ids: Vec<Value> = review_ids
+        .iter()
+        .map(|(i, r)| {
+            let id = &scored[*i].scores.pair_id;
+            json!({"pair_id": id, "entity": format!("pairs/{}", path_safe(id)), "reason": r})
+        })
+        .collect();
+    let (n_pairs, n_frames) = part.counts();
+    let scored_frames: usize = scored.iter().map(|s| s.scores.frame.len()).sum();
+    let model = run.model;
+    let fixed_js = [0.01, 0.05, 0.1, 0.2, 0.3, 0.5];
+    let fixed_w2 = [0.01, 0.02, 0.05, 0.1, 0.2, 0.5];
+    let (sjs, sw2) = (&f.sorted_js, &f.sorted_w2);
+    let lines = |l: &[(f64, f64, f64)], v: &[f64]| -> Vec<Value> {
+        l.iter()
+            .map(|&(p, top, bot)| json!({"percent": p, "top": top, "fraction_at_least_top": frac_at_least(v, top), "bottom": bot}))
+            .collect()
+    };
+    let fractions = |ths: &[f64], v: &[f64]| -> Vec<Value> {
+        ths.iter()
+            .map(|&t| json!({"threshold": t, "fraction": frac_at_least(v, t)}))
+            .collect()
+    };
+    json!({
+        "cf_scan_version": env!("CARGO_PKG_VERSION"),
+        "inputs": run.inputs,
+        "resolved_inputs": part.inputs.iter().map(|i| i.read.path.clone()).collect::<Vec<_>>(),
+        "skipped": run.skipped.iter().map(|(p, w)| json!({"path": p, "reason": w})).collect::<Vec<_>>(),
+        "failed_inputs": failed(part).iter().map(|(p, e)| json!({"path": p, "error": e})).collect::<Vec<_>>(),
+        "extraction": extraction(part, opts),
+        "column_checks": part.inputs.iter().filter_map(|i| match &i.read.outcome {
+            Outcome::Read { checks, .. } => Some(json!({"source": i.read.path, "checks": checks})),
+            Outcome::Failed(_) => None,
+        }).collect::<Vec<_>>(),
+        "pairs": n_pairs,
+        "frames": n_frames,
+        "model": {
+            "source": run.model_from,
+            "components": model.weights.len(),
+            "dim": model.spec().dim(),
+            "fit": model.fit,
+            "trials": run.trials.iter().map(|t| json!({"components": t.report.components, "mean_log_likelihood": t.report.mean_log_likelihood, "bic": t.report.bic, "iterations": t.report.iterations, "converged": t.report.converged, "seconds": t.seconds})).collect::<Vec<_>>(),
+        },
+        "scoring": {
+            "js_estimator": format!("{:?}", opts.js),
+            "scored_frames": scored_frames,
+            "frames_per_second": scored_frames as f64 / run.score_secs.max(1e-9),
+            "threads": rayon::current_num_threads(),
+        },
+        "intensity": {
+            "js_nats": quant(sjs),
+            "w2_m_s2": quant(sw2),
+            "spearman_js_w2": f.rho,
+            "fraction_at_least": {
+                "js": fractions(&fixed_js, sjs),
+                "w2": fractions(&fixed_w2, sw2),
+            },
+            "population_thresholds": {
+                "js": lines(&f.js_lines, sjs),
+                "w2": lines(&f.w2_lines, sw2),
+            },
+        },
+        "histograms": histograms_json(part, &opts.bins),
+        "sampling": {
+            "per": opts.per,
+            "by": opts.by.name(),
+            "seed": opts.seed,
+            "fractions_percent": opts.fractions,
+            "eligible_frames": f.eligible_sorted.len(),
+            "subsets": subsets_json(f, subset_rows, opts),
+        },
+        "groundtruth_auc": auc(f),
+        "review": {
+            "pairs": f.review.len(),
+            "entity_root": "pairs/<pair id with characters other than letters, digits, - and _ as _>",
+            "pair_ids": review_ids,
+        },
+    })
+}
+
+/// Adds the stage timings, the file list (with sizes) and the output directory.
+pub fn complete(
+    summary: &mut Value,
+    stages: &[(String, f64)],
+    dir: &Path,
+    out: &Path,
+    specs: &[crate::sample::SubsetSpec],
+) {
+    summary["stages_seconds"] = json!(
+        stages
+            .iter()
+            .map(|(k, v)| (k.clone(), json!(v)))
+            .collect::<serde_json::Map<_, _>>()
+    );
+    let size = |name: &str| {
+        std::fs::metadata(dir.join(name))
+            .map(|m| m.len())
+            .unwrap_or(0)
+    };
+    let mut files = Vec::new();
+    for name in super::OUTPUTS.iter().filter(|n| **n != "summary.json") {
+        files.push(json!({"file": name, "bytes": size(name)}));
+    }
+    for sp in specs {
+        let name = format!("subsets/{}.parquet", sp.stem());
+        files.push(json!({"file": name, "bytes": size(&name)}));
+    }
+    files.push(json!({"file": "summary.json"}));
+    summary["files"] = json!(files);
+    summary["output_dir"] = json!(out);
+}
+
+/// The short printed summary.
+pub fn summary_text(s: &Value) -> String {
+    let mut t = String::new();
+    let f = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
+    t.push_str(&format!(
+        "inputs: {} ({} skipped, {} failed)\n",
+        s["resolved_inputs"].as_array().map_or(0, |a| a.len()),
+        s["skipped"].as_array().map_or(0, |a| a.len()),
+        s["failed_inputs"].as_array().map_or(0, |a| a.len())
+    ));
+    for f in s["failed_inputs"].as_array().into_iter().flatten().take(10) {
+        t.push_str(&format!(
+            "  failed: {}\n",
+            f["error"].as_str().unwrap_or("")
+        ));
+    }
+    if let Some(srcs) = s["extraction"]["sources"].as_array() {
+        let mut rules: BTreeMap<String, u64> = BTreeMap::new();
+        for src in srcs {
+            if let Some(rm) = src["removed"].as_array() {
+                for r in rm {
+                    if let (Some(k), Some(n)) = (r[0].as_str(), r[1].as_u64()) {
+                        *rules.entry(k.to_string()).or_default() += n;
+                    }
+                }
+            }
+        }
+        // Many sources (a fleet of logs): the ones with most pairs first.
+        let mut order: Vec<&Value> = srcs.iter().collect();
+        order.sort_by_key(|x| std::cmp::Reverse(x["pairs"].as_u64().unwrap_or(0)));
+        let shown = order.len().min(8);
+        for src in &order[..shown] {
+            t.push_str(&format!(
+                "  {}{}: {} pairs, {} frames\n",
+                src["source"].as_str().unwrap_or(""),
+                match src["recording"].as_str() {
+                    Some(r) if !r.is_empty() => format!(" (recording {r})"),
+                    _ => String::new(),
+                },
+                src["pairs"],
+                src["frames"]
+            ));
+        }
+        if srcs.len() > shown {
+            let empty = order[shown..]
+                .iter()
+                .filter(|x| x["pairs"].as_u64() == Some(0))
+                .count();
+            t.push_str(&format!(
+                "  ... and {} more sources ({empty} without pairs)\n",
+                srcs.len() - shown
+            ));
+        }
+        let removed: Vec<String> = rules
+            .iter()
+            .filter(|(_, n)| **n > 0)
+            .map(|(k, n)| format!("{k} {n}"))
+            .collect();
+        t.push_str(&format!(
+            "pairs: {} ({} frames at {} Hz); removed by rule: {}\n",
+            s["pairs"],
+            s["frames"],
+            s["extraction"]["rate_hz"],
+            if removed.is_empty() {
+                "none".into()
+            } else {
+                removed.join(", ")
+            }
+        ));
+    }
+    let m = &s["model"];
+    t.push_str(&format!(
+        "model: K = {}, D = {}, {}",
+        m["components"],
+        m["dim"],
+        m["source"].as_str().unwrap_or("")
+    ));
+    if !m["fit"].is_null() {
+        t.push_str(&format!(
+            "; {} windows, mean log-likelihood {:.3} nats/window, BIC {:.0}",
+            m["fit"]["windows"],
+            f(&m["fit"]["mean_log_likelihood"]),
+            f(&m["fit"]["bic"])
+        ));
+    }
+    t.push('\n');
+    t.push_str(&format!(
+        "scored: {} frames ({:.0} frames/s on {} threads)\n",
+        s["scoring"]["scored_frames"],
+        f(&s["scoring"]["frames_per_second"]),
+        s["scoring"]["threads"]
+    ));
+    for (k, unit) in [("js_nats", "nats"), ("w2_m_s2", "m/s²")] {
+        let q = &s["intensity"][k];
+        t.push_str(&format!(
+            "{:>2} [{unit}]: median {:.4}, 95 % {:.4}, 99 % {:.4}, max {:.4}\n",
+            &k[..2],
+            f(&q["p50"]),
+            f(&q["p95"]),
+            f(&q["p99"]),
+            f(&q["max"])
+        ));
+    }
+    t.push_str(&format!(
+        "Spearman rank correlation js–w2: {:.3}\n",
+        f(&s["intensity"]["spearman_js_w2"])
+    ));
+    if let Some(fr) = s["intensity"]["fraction_at_least"]["js"].as_array() {
+        let parts: Vec<String> = fr
+            .iter()
+            .map(|x| format!("≥{}: {:.1} %", x["threshold"], 100.0 * f(&x["fraction"])))
+            .collect();
+        t.push_str(&format!("frames with js {}\n", parts.join(", ")));
+    }
+    let sm = &s["sampling"];
+    t.push_str(&format!(
+        "subsets (per {}, by {}, of {} eligible frames):\n",
+        sm["per"].as_str().unwrap_or(""),
+        sm["by"].as_str().unwrap_or(""),
+        sm["eligible_frames"]
+    ));
+    if let Some(subs) = sm["subsets"].as_array() {
+        for x in subs {
+            let th = &x["threshold"];
+            let ths = if th.is_null() {
+                String::new()
+            } else if th.is_object() {
+                format!(
+                    ", per-pair threshold median {:.4}",
+                    f(&th["per_pair_median"])
+                )
+            } else {
+                format!(", threshold {:.4}", f(th))
+            };
+            t.push_str(&format!(
+                "  {:<36} {:>8} rows{ths}\n",
+                x["file"].as_str().unwrap_or(""),
+                x["rows"]
+            ));
+        }
+    }
+    if !s["groundtruth_auc"].is_null() {
+        let a = &s["groundtruth_auc"];
+        t.push_str(&format!(
+            "ground truth: ROC AUC reacting vs drifting frames: js {:.3}, w2 {:.3} ({} reacting, {} drifting frames)\n",
+            f(&a["js"]),
+            f(&a["w2"]),
+            a["reacting_frames"],
+            a["drifting_frames"]
+        ));
+    }
+    if let Some(st) = s["stages_seconds"].as_object() {
+        let parts: Vec<String> = st
+            .iter()
+            .map(|(k, v)| format!("{k} {:.2} s", f(v)))
+            .collect();
+        t.push_str(&format!("time: {}\n", parts.join(", ")));
+    }
+    if let Some(files) = s["files"].as_array() {
+        let dir = s["output_dir"].as_str().unwrap_or(".");
+        t.push_str(&format!("wrote into {dir}:\n"));
+        for x in files {
+            t.push_str(&format!("  {}\n", x["file"].as_str().unwrap_or("")));
+        }
+    }
+    t
+}
