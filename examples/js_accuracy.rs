@@ -85,7 +85,8 @@ fn run() -> Result<(), String> {
         JsMethod::default(),
         &conds,
         mc,
-    )?;
+    )
+    .map_err(|e| e.to_string())?;
     let which = if every == 1 {
         "every frame".to_string()
     } else {

@@ -1,6 +1,6 @@
 //! Interaction intensity: known answers, POT agreement, quadrature accuracy.
 
-use cf_scan::intensity::{JsMethod, MixtureScorer, Scorer, Scratch, Which};
+use cf_scan::intensity::{IntensityError, JsMethod, MixtureScorer, Scorer, Scratch, Which};
 use cf_scan::model::Gmm;
 
 const BOTH: Which = Which { js: true, w2: true };
@@ -108,7 +108,7 @@ fn one_dimensional_case_by_hand() {
     let mut sc = Scratch::default();
     // Gauss–Hermite converges slowly when the variances differ (the integrand bends where the
     // two densities cross): 20 nodes are within 1e-3. (The default is checked against the
-    // accuracy bound in `quadrature_accuracy_on_a_fitted_model`, which it does not meet yet.)
+    // accuracy bound in `quadrature_accuracy_on_a_fitted_model`.)
     let method = JsMethod::Quadrature {
         nodes: 20,
         adaptive: false,
@@ -251,47 +251,14 @@ fn independent_leader_gives_zero_intensity() {
     }
 }
 
-/// The accuracy bound of issue 3: the default estimator within max(0.002, 2 %) of a
-/// high-order reference on every frame (`intensity::audit`: the 16-node rule and a
-/// quasi-Monte Carlo rule, and 10⁶-draw Monte Carlo where they do not all agree), here on a model fitted to synthetic traffic (K = 4,
-/// every 3rd frame: 14,972), whose nearly deterministic accelerations give very narrow
-/// conditional components: three narrow ones (log det of the 3×3 covariance −15.5 to −17.7,
-/// about 0.06 m/s² per axis) and one broad (−5.8, 0.4 m/s²). A narrow component puts a thin
-/// shell into the integrand H of a broad one (where w_n N_n meets the rest), which the broad
-/// one's nodes under-resolve and the tensor rules converge to slowly (one frame: 0.1318,
-/// 0.1305, 0.1284, 0.1259, 0.1250 at 4, 6, 8, 12, 16 nodes, converging from above).
-/// On the real highD pairs the bound holds as well (0.25 of it over all 10,928 frames, by
-/// `examples/js_accuracy.rs`, which `.ci/run` runs).
-///
-/// History of this test's count (every 3rd frame; in brackets every 12th, 3,743):
-/// - refinement levels 6, 9, 13: 239 frames over the bound, worst 5.9x (odd rules are biased
-///   here, see `MixtureScorer::new`); levels 6, 8, 12: 203, worst 3.8x [65, 3.7x, mean 0.054];
-/// - broad sources integrated at the other mixture's nodes when that mixture is narrower on
-///   average (a crossing margin of 2.5 nats): 21 frames, worst 3.8x (margin 1.5: 23, worst
-///   7.2x [9, 4.35x]); the rest mixed a narrow and a broad component on the same side;
-/// - narrow components split out of the others' integrands and their shells integrated over a
-///   ball around each (`NARROW_MARGIN`, which replaced the crossing): 0 frames, worst 0.50x;
-/// - levels 6, 16 instead of 6, 8, 12 (for the K = 6 generated-traffic model, where it took
-///   the frames over from 23 to 3): the same, 0 frames, worst 0.50x;
-/// - a last level of 2,048 scrambled Sobol points instead of 16 nodes, and frames with crossing
-///   slabs sent to it from the first level (`SLAB_RATIO`; there: from 3 to 0): the same, 0
-///   frames, worst 0.50x (also with the audit's second rule, quasi-Monte Carlo, which sent
-///   295 frames to Monte Carlo instead of 233).
-///
-/// Tried and dropped: per half, the cross estimate ∫g·(f/g)·H for ∫f·H chosen by which
-/// changed less between levels (297, 11.8x: often stable and wrong); multiple-importance
-/// weights α ∝ w·|Σ|^(−γ/2) (γ = 0.3: 36–42 frames, 6.7x; γ = 0.5: 10x); a partition of unity
-/// λN_n / (N_b + λN_n) handing the bump to the narrow component's nodes, λ equalising the
-/// peaks [94 frames, 7.5x: at the narrow one's outer nodes the handed-over integrand is a step
-/// of height λ ≈ e⁵]; the crossing rule "broader than every component of the other mixture"
-/// [45 frames, 3.7x]; counting components narrow in one direction only (slabs, by the
-/// generalised eigenvalues of the two covariances) as narrow: on the K = 6 model of 10 minutes
-/// of generated traffic it took out nearly every component and made the worst frames worse.
+/// The accuracy bound: the default estimator within max(0.002, 2 %) of the audit's reference
+/// (`intensity::audit`) on every 3rd frame (14,972) of a model fitted to synthetic traffic
+/// (K = 4), whose nearly deterministic accelerations give narrow conditional components
+/// beside a broad one: the case of the narrow-component path (`docs/js-estimator.md`).
 /// About a minute in the dev profile (the audit's Monte Carlo).
 #[test]
 fn quadrature_accuracy_on_a_fitted_model() {
-    // A model fitted to synthetic highD traffic, frames from the same traffic: the default
-    // (4 nodes, adaptive) against 12 nodes, on every frame.
+    // A model fitted to synthetic highD traffic, frames from the same traffic.
     let tmp = tempfile::tempdir().unwrap();
     let opts = cf_scan::synth::SynthOptions {
         recordings: 1,
@@ -400,11 +367,33 @@ fn monte_carlo_handles_long_futures() {
     );
     assert!((r.w2 - 0.5).abs() < 1e-12 && r.js > 0.0 && r.js < 0.1);
     let e = MixtureScorer::new(&c, &c, 5, JsMethod::default()).unwrap_err();
-    assert!(e.contains("at most 4"), "{e}");
+    assert!(
+        matches!(
+            e,
+            IntensityError::BadMethod {
+                dy: 5,
+                max_dy: 4,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("at most 4"), "{e}");
     let qmc = JsMethod::QuasiMonteCarlo {
         points: 1024,
         seed: 1,
     };
     let e = MixtureScorer::new(&c, &c, 5, qmc).unwrap_err();
-    assert!(e.contains("at most 4"), "{e}");
+    assert!(
+        matches!(
+            e,
+            IntensityError::BadMethod {
+                dy: 5,
+                max_dy: 4,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("at most 4"), "{e}");
 }

@@ -2,7 +2,7 @@
 //! the accuracy bound max(0.002 nats, 2 %) that `examples/js_accuracy.rs` runs on any frame
 //! table and model, and that the tests run on synthetic models.
 
-use super::{JsMethod, Scorer, Scratch, Which};
+use super::{IntensityError, JsMethod, Scorer, Scratch, Which};
 use crate::model::Gmm;
 
 /// The accuracy bound of the default estimator at a reference value `js` (nats).
@@ -14,7 +14,7 @@ pub fn js_bound(js: f64) -> f64 {
 /// 16-node tensor rule).
 pub const AUDIT_QMC_POINTS: usize = 8192;
 
-/// Its scramble (not the default estimator's, `QMC_SEED`).
+/// Its scramble (not that of the default estimator's last level, `refine::QMC_SEED`).
 const AUDIT_QMC_SEED: u32 = 0xa0d17;
 
 /// One frame whose estimate is off by more than the bound.
@@ -65,7 +65,7 @@ pub struct JsAudit {
 /// else the bounded Monte Carlo form with `mc_samples` draws from m (standard deviation
 /// ≤ 0.35/√n nats: 3.5e-4 at 10⁶), seeded per frame. Two rules, because each can agree with
 /// the estimate on a wrong value where the estimate used the same kind of rule: the tensor
-/// rules where slabs cross (see `JsMethod::Quadrature`), quasi-Monte Carlo on thin features
+/// rules where slabs cross (see `slab`), quasi-Monte Carlo on thin features
 /// that few of its points fall on; its scramble differs from the default's last level.
 pub fn audit_js(
     g: &Gmm,
@@ -75,7 +75,7 @@ pub fn audit_js(
     method: JsMethod,
     conds: &[f64],
     mc_samples: usize,
-) -> Result<JsAudit, String> {
+) -> Result<JsAudit, IntensityError> {
     let js_only = Which {
         js: true,
         w2: false,

@@ -1,0 +1,256 @@
+//! One level of the JS quadrature: the bounded form JS = ln 2 − E_m[H(π)], π = f / (f + g),
+//! H the binary entropy (nats), E_m = ½ E_f + ½ E_g, integrated by one rule at the nodes of
+//! every source component of [f; g], and the Hershey–Olsen form ½E_f[log f/m] + ½E_g[log g/m]
+//! at the same nodes (the refinement's check, `refine`). The bounded integrand is smooth and
+//! lies in [0, ln 2], so a few nodes suffice and a narrow component cannot drive the estimate
+//! out of [0, ln 2] (as it can the Hershey–Olsen form, unbounded below). The node loops run
+//! in single precision with f64 offsets and sums (`kernels`).
+
+use super::kernels;
+use super::mixture::MixtureScorer;
+use super::rules::Quad;
+use super::scorer::Scratch;
+
+/// Sources (components of f or g) lighter than this are not integrated: their integral
+/// E_c[H] ∈ [0, ln 2] is taken as ln 2 / 2, which moves the result by at most ½·w·(ln 2)/2
+/// (4e-5 nats over 12 sources, 2 % of the accuracy bound).
+pub(super) const SKIP_SOURCE: f64 = 2e-5;
+
+impl MixtureScorer {
+    /// Resets the per-frame state of the levels: the targets' log weight + log normaliser,
+    /// the narrow components (`narrow`) and the sources' sums.
+    pub(super) fn prepare_frame(&self, sc: &mut Scratch) {
+        let n2 = 2 * self.k;
+        // log w_e + log-normaliser of every target, once per frame (not once per source).
+        sc.head.clear();
+        sc.head
+            .extend((0..n2).map(|e| sc.w[e].ln() + self.lognorm[e]));
+        // Narrow components taken out of the other sources' integrands, and their balls'
+        // correction, once per frame for all levels.
+        sc.narrow.clear();
+        sc.narrow.resize(n2, false);
+        if self.ball.is_some() {
+            self.find_narrow(sc);
+        }
+        sc.ball_sums = None;
+        sc.refine.clear();
+        sc.src.clear();
+        sc.src.resize(n2, (0.0, 0.0));
+    }
+
+    /// The body of `js_quadrature` (compiled once per build, `simd`): the sum over sources,
+    /// each from its integral at this level, or its value of the level before where the level
+    /// does not refine it (`sc.refine`), or the light-source value (`SKIP_SOURCE`); then the
+    /// narrow components' correction (`narrow`).
+    #[inline(always)]
+    pub(super) fn js_quadrature_body(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
+        let n2 = 2 * self.k;
+        sc.terms.resize(
+            n2 * quad.nq.max(self.ball.as_ref().map_or(0, |b| b.nq)),
+            0.0,
+        );
+        let mut total = 0.0;
+        let mut total_ho = 0.0;
+        let narrow = std::mem::take(&mut sc.narrow);
+        let any_narrow = narrow.contains(&true);
+        for c in 0..n2 {
+            let wc = sc.w[c];
+            let (v, v_ho) = if !sc.refine.is_empty() && !sc.refine[c] {
+                // Not refined at this level: its value from the level before.
+                sc.src[c]
+            } else {
+                let s = if wc < SKIP_SOURCE {
+                    // E_c[H] as ln 2 / 2, and E_c[log own/m] as the rest of ln 2, so that
+                    // the refinement check is not disturbed.
+                    let v = 0.5 * wc * 0.5 * std::f64::consts::LN_2;
+                    (v, v)
+                } else {
+                    self.source_sums(quad, c, &narrow, any_narrow, sc)
+                };
+                sc.src[c] = s;
+                s
+            };
+            total += v;
+            total_ho += v_ho;
+        }
+        if any_narrow && let Some(ball) = &self.ball {
+            let (h, o) = self.narrow_correction(ball, &narrow, sc);
+            total += h;
+            total_ho += o;
+        }
+        sc.narrow = narrow;
+        (
+            (std::f64::consts::LN_2 - total).clamp(0.0, std::f64::consts::LN_2),
+            total_ho,
+        )
+    }
+
+    /// Source c's weighted shares ½·w_c·E_c[H] and ½·w_c·E_c[log own/m] at the nodes of
+    /// `quad`. Where some components are narrow (`narrow`), the other sources see the mixtures
+    /// without them (H̄); the narrow ones see the whole mixtures.
+    #[inline(always)]
+    fn source_sums(
+        &self,
+        quad: &Quad,
+        c: usize,
+        narrow: &[bool],
+        any_narrow: bool,
+        sc: &mut Scratch,
+    ) -> (f64, f64) {
+        let (k, nq, n2) = (self.k, quad.nq, 2 * self.k);
+        let wc = sc.w[c];
+        let masked = any_narrow && !narrow[c];
+        self.fill_terms(quad, c, if masked { narrow } else { &[] }, sc);
+        // log f and log g at every node, column-wise so that the loops vectorise.
+        sc.lf.resize(nq, 0.0);
+        sc.lg.resize(nq, 0.0);
+        sc.acc.resize(nq, 0.0);
+        sc.acc2.resize(nq, 0.0);
+        if masked {
+            // Only the rows left in (the narrow ones are −∞ here).
+            let kept = |r: std::ops::Range<usize>| r.filter(|&e| !narrow[e]);
+            kernels::lse_of(&sc.terms, nq, kept(0..k), &mut sc.lf, &mut sc.acc);
+            kernels::lse_of(&sc.terms, nq, kept(k..n2), &mut sc.lg, &mut sc.acc);
+        } else {
+            kernels::lse_rows(&sc.terms, nq, 0, k, &mut sc.lf, &mut sc.acc);
+            kernels::lse_rows(&sc.terms, nq, k, n2, &mut sc.lg, &mut sc.acc);
+        }
+        let (mut acc, mut acc_ho) = kernels::node_sums(
+            &sc.lf[..nq],
+            &sc.lg[..nq],
+            &quad.qw,
+            c < k,
+            &mut sc.acc,
+            &mut sc.acc2,
+        );
+        if !(acc.is_finite() && acc_ho.is_finite()) {
+            // Both densities underflowed at some node: the scalar path, which flags it.
+            (acc, acc_ho) = scalar_node_sums(&sc.lf[..nq], &sc.lg[..nq], &quad.qw, c < k);
+        }
+        (0.5 * wc * acc, 0.5 * wc * acc_ho)
+    }
+
+    /// terms[e][j] = log w_e + log N_e(y_cj) at the nodes y_cj = m_c + L_c z_j of source c
+    /// under `quad`, for every target e (−∞ for the targets marked in `skip`, if given).
+    #[inline(always)]
+    pub(super) fn fill_terms(&self, quad: &Quad, c: usize, skip: &[bool], sc: &mut Scratch) {
+        let (dy, nq, n2) = (self.dy, quad.nq, 2 * self.k);
+        let mut b = [0.0f32; 4];
+        for e in 0..n2 {
+            let we = sc.w[e];
+            let row = &mut sc.terms[e * nq..(e + 1) * nq];
+            if we <= 0.0 || skip.get(e) == Some(&true) {
+                row.iter_mut().for_each(|t| *t = f32::NEG_INFINITY);
+                continue;
+            }
+            let p = &self.p_inv[e * dy * dy..(e + 1) * dy * dy];
+            let mut bb = 0.0;
+            for t in 0..dy {
+                let mut s = 0.0;
+                for q in 0..dy {
+                    s += p[t * dy + q] * (sc.m[c * dy + q] - sc.m[e * dy + q]);
+                }
+                b[t] = s as f32;
+                bb += s * s;
+            }
+            let base = (c * n2 + e) * dy * nq;
+            let cz2 = &quad.cz2[(c * n2 + e) * nq..(c * n2 + e + 1) * nq];
+            let off = (sc.head[e] - 0.5 * bb) as f32;
+            if dy == 3 {
+                // The study's future (3 samples): one fused pass.
+                let cz = &quad.cz[base..base + 3 * nq];
+                let (z0, rest) = cz.split_at(nq);
+                let (z1, z2) = rest.split_at(nq);
+                for ((((t, q2), a0), a1), a2) in row.iter_mut().zip(cz2).zip(z0).zip(z1).zip(z2) {
+                    *t = off - 0.5 * q2 - b[0] * a0 - b[1] * a1 - b[2] * a2;
+                }
+            } else {
+                for (j, t) in row.iter_mut().enumerate() {
+                    *t = off - 0.5 * cz2[j];
+                }
+                for (tdim, &bt) in b.iter().enumerate().take(dy) {
+                    let cz = &quad.cz[base + tdim * nq..base + (tdim + 1) * nq];
+                    for (t, z) in row.iter_mut().zip(cz) {
+                        *t -= bt * z;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The node sums of `kernels::node_sums` in f64, node by node, for a source at whose nodes a
+/// density underflowed: such a node gives H = 0 and an infinite softplus, which flags the
+/// source to the refinement check.
+fn scalar_node_sums(lf: &[f32], lg: &[f32], qw: &[f32], own_is_f: bool) -> (f64, f64) {
+    let (mut acc, mut acc_ho) = (0.0, 0.0);
+    for j in 0..lf.len() {
+        let d = lf[j] as f64 - lg[j] as f64;
+        let (h, sp_pos, sp_neg) = entropy_and_softplus(d);
+        let w = qw[j] as f64;
+        acc += w * h;
+        // log(own / m) = ln 2 − softplus(other − own)
+        let sp = if own_is_f { sp_neg } else { sp_pos };
+        acc_ho += w * (std::f64::consts::LN_2 - sp);
+    }
+    (acc, acc_ho)
+}
+
+/// For d = log f − log g at a node: the binary entropy H(σ(d)) (nats), softplus(d) and
+/// softplus(−d), sharing one exp and one log1p. d = ±∞ gives H = 0; NaN (both −∞) gives 0 and
+/// infinite softplus, which flags the node to the refinement check.
+#[inline(always)]
+fn entropy_and_softplus(d: f64) -> (f64, f64, f64) {
+    if d.is_nan() {
+        return (0.0, f64::INFINITY, f64::INFINITY);
+    }
+    let a = d.abs();
+    let e = (-a).exp();
+    let sp_small = e.ln_1p(); // softplus(−|d|)
+    let q = e / (1.0 + e); // σ(−|d|)
+    let h = q * (a + sp_small) + (1.0 - q) * sp_small;
+    let (sp_pos, sp_neg) = if d >= 0.0 {
+        (d + sp_small, sp_small)
+    } else {
+        (sp_small, a + sp_small)
+    };
+    if a == f64::INFINITY {
+        return (0.0, sp_pos, sp_neg);
+    }
+    (h, sp_pos, sp_neg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::entropy_and_softplus;
+    use crate::intensity::mc::binary_entropy_logit;
+
+    #[test]
+    fn entropy_and_softplus_limits() {
+        let (h, sp, sn) = entropy_and_softplus(0.0);
+        assert!((h - std::f64::consts::LN_2).abs() < 1e-15);
+        assert!((sp - std::f64::consts::LN_2).abs() < 1e-15 && (sn - sp).abs() < 1e-15);
+        for d in [-3.0f64, -0.5, 0.7, 5.0] {
+            let p = 1.0 / (1.0 + (-d).exp());
+            let h_ref = -(p * p.ln() + (1.0 - p) * (1.0 - p).ln().max(-1e300));
+            let (h, sp, sn) = entropy_and_softplus(d);
+            if p < 1.0 {
+                assert!(
+                    (h - h_ref).abs() < 1e-9 * h_ref.max(1e-300) + 1e-300,
+                    "{d}: {h} vs {h_ref}"
+                );
+            }
+            assert!((sp - (1.0 + d.exp()).ln()).abs() < 1e-9 * sp.max(1.0));
+            assert!((sn - (1.0 + (-d).exp()).ln()).abs() < 1e-9 * sn.max(1.0));
+            assert!((h - binary_entropy_logit(d)).abs() < 1e-9);
+        }
+        for d in [-40.0, 50.0] {
+            assert!(
+                (entropy_and_softplus(d).0 - binary_entropy_logit(d)).abs()
+                    < 1e-9 * binary_entropy_logit(d)
+            );
+        }
+        assert_eq!(entropy_and_softplus(f64::INFINITY).0, 0.0);
+        assert_eq!(entropy_and_softplus(f64::NEG_INFINITY).0, 0.0);
+    }
+}

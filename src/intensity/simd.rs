@@ -1,0 +1,160 @@
+//! The builds of the quadrature's node loops (`kernels`, `quadrature`) and the choice
+//! between them at run time.
+
+use super::mixture::MixtureScorer;
+use super::rules::Quad;
+use super::scorer::Scratch;
+
+/// The builds of the quadrature's node loops: the same Rust code compiled for the baseline
+/// target (SSE2 on x86-64), for AVX2 and for AVX-512, chosen at run time. No fused
+/// multiply-adds are used (Rust does not contract `a * b + c`) and the node sums keep their
+/// eight partial sums whatever the vector width, so all builds give the same bits (tested).
+/// `CF_SCAN_SIMD=baseline|avx2|avx512` picks a narrower build than the CPU allows (for
+/// benchmarks); a wider one than the CPU has is never used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Simd {
+    /// The target's baseline (SSE2 on x86-64: 4 nodes per instruction).
+    Baseline,
+    /// AVX2: 8 nodes per instruction.
+    Avx2,
+    /// AVX-512 (F, VL, DQ): 16 nodes per instruction.
+    Avx512,
+}
+
+impl Simd {
+    /// The widest build this CPU runs, capped by `CF_SCAN_SIMD`.
+    pub fn detect() -> Simd {
+        let cap = match std::env::var("CF_SCAN_SIMD").as_deref() {
+            Ok("baseline") | Ok("sse2") => Simd::Baseline,
+            Ok("avx2") => Simd::Avx2,
+            _ => Simd::Avx512,
+        };
+        Simd::supported()
+            .into_iter()
+            .rfind(|s| *s as u8 <= cap as u8)
+            .unwrap_or(Simd::Baseline)
+    }
+
+    /// The builds this CPU can run, narrowest first.
+    pub fn supported() -> Vec<Simd> {
+        let mut v = vec![Simd::Baseline];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                v.push(Simd::Avx2);
+                if std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx512vl")
+                    && std::arch::is_x86_feature_detected!("avx512dq")
+                {
+                    v.push(Simd::Avx512);
+                }
+            }
+        }
+        v
+    }
+}
+
+impl MixtureScorer {
+    /// One level's JS: the rule `quad` over every component of f and g, in the widest build
+    /// of the node loops that the CPU runs (`quadrature`). Returns the bounded estimate (clamped to [0, ln 2]) and the Hershey–Olsen estimate at the
+    /// same nodes (unclamped; −∞ where a density underflows).
+    pub(super) fn js_quadrature(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            match self.simd {
+                // SAFETY: the CPU has these features (checked by `Simd::detect`).
+                Simd::Avx512 => return unsafe { self.js_quadrature_avx512(quad, sc) },
+                Simd::Avx2 => return unsafe { self.js_quadrature_avx2(quad, sc) },
+                Simd::Baseline => {}
+            }
+        }
+        self.js_quadrature_body(quad, sc)
+    }
+
+    /// The same code compiled for 512-bit vectors (16 nodes per instruction); the same bits
+    /// as the baseline build (see [`Simd`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
+    unsafe fn js_quadrature_avx512(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
+        self.js_quadrature_body(quad, sc)
+    }
+
+    /// The same code compiled for 256-bit vectors (8 nodes per instruction).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn js_quadrature_avx2(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
+        self.js_quadrature_body(quad, sc)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::rngs::Xoshiro256PlusPlus;
+    use rand::{RngExt, SeedableRng};
+
+    use super::Simd;
+    use crate::intensity::{JsMethod, MixtureScorer, Scratch, Which};
+
+    #[test]
+    fn vector_and_baseline_builds_agree_bit_for_bit() {
+        // Random 3-D mixtures (K = 4) with fixed covariances, one of f's components narrow
+        // (NARROW_MARGIN); the AVX2 and AVX-512 builds (where the CPU has them) against the
+        // baseline build of the same code.
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
+        let mut cov = |s: f64| {
+            let a: Vec<f64> = (0..9).map(|_| rng.random::<f64>() - 0.5).collect();
+            let mut c = vec![0.0; 9];
+            for i in 0..3 {
+                for j in 0..3 {
+                    c[i * 3 + j] = (0..3).map(|k| a[i * 3 + k] * a[j * 3 + k]).sum::<f64>()
+                        + if i == j { s } else { 0.0 };
+                }
+            }
+            c
+        };
+        let mut cf: Vec<Vec<f64>> = (0..4).map(|i| cov(0.05 * (i + 1) as f64)).collect();
+        cf[0].iter_mut().for_each(|v| *v *= 0.004);
+        let cg: Vec<Vec<f64>> = (0..4).map(|i| cov(0.2 / (i + 1) as f64)).collect();
+        let mut base = MixtureScorer::new(&cf, &cg, 3, JsMethod::default()).unwrap();
+        base.simd = Simd::Baseline;
+        let builds: Vec<MixtureScorer> = Simd::supported()
+            .into_iter()
+            .skip(1)
+            .map(|simd| MixtureScorer {
+                simd,
+                ..base.clone()
+            })
+            .collect();
+        eprintln!(
+            "builds checked against the baseline: {:?}",
+            Simd::supported()
+        );
+        let mut sc = Scratch::default();
+        let which = Which {
+            js: true,
+            w2: false,
+        };
+        let mut with_narrow = 0;
+        for _ in 0..200 {
+            let w = |rng: &mut Xoshiro256PlusPlus| {
+                let v: Vec<f64> = (0..4).map(|_| rng.random::<f64>().powi(3) + 1e-9).collect();
+                let t: f64 = v.iter().sum();
+                v.into_iter().map(|x| x / t).collect::<Vec<f64>>()
+            };
+            let (wf, wg) = (w(&mut rng), w(&mut rng));
+            let mf: Vec<f64> = (0..12).map(|_| 2.0 * rng.random::<f64>() - 1.0).collect();
+            let mg: Vec<f64> = (0..12).map(|_| 2.0 * rng.random::<f64>() - 1.0).collect();
+            let b = base.score(&wf, &mf, &wg, &mg, which, 0, &mut sc).js;
+            with_narrow += sc.narrow.contains(&true) as usize;
+            for fast in &builds {
+                let a = fast.score(&wf, &mf, &wg, &mg, which, 0, &mut sc).js;
+                assert_eq!(a.to_bits(), b.to_bits(), "{:?}: {a} vs {b}", fast.simd);
+            }
+            assert!((0.0..=std::f64::consts::LN_2).contains(&b));
+        }
+        assert!(
+            with_narrow > 50,
+            "{with_narrow} of 200 frames had a narrow component"
+        );
+    }
+}
