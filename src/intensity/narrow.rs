@@ -116,8 +116,6 @@ impl MixtureScorer {
         }
     }
 
-    /// Whether a source c of weight ≥ SLAB_SOURCE that is not narrow has in its integrand the
-
     /// The narrow components' correction to the other sources' sums (H and Hershey–Olsen),
     /// the same at every level: computed at the first and kept in `sc.ball_sums`.
     #[inline(always)]
