@@ -397,3 +397,41 @@ fn monte_carlo_handles_long_futures() {
     );
     assert!(e.to_string().contains("at most 4"), "{e}");
 }
+
+#[test]
+fn errors_say_what_is_wrong() {
+    let id = vec![vec![1.0, 0.0, 0.0, 1.0]];
+    let e = MixtureScorer::new(&id, &[], 2, JsMethod::default()).unwrap_err();
+    assert_eq!(e, IntensityError::Components { f: 1, g: 0 });
+    let not_pd = vec![vec![1.0, 2.0, 2.0, 1.0]];
+    let e = MixtureScorer::new(&id, &not_pd, 2, JsMethod::default()).unwrap_err();
+    assert!(
+        matches!(&e, IntensityError::NotPositiveDefinite { what } if what.contains("g's component 0")),
+        "{e}"
+    );
+    let nodes = JsMethod::Quadrature {
+        nodes: 21,
+        adaptive: true,
+    };
+    let e = MixtureScorer::new(&id, &id, 2, nodes).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            IntensityError::BadMethod {
+                count: 21,
+                max: 20,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("1..=20 nodes"), "{e}");
+    // A model whose covariance is not positive definite over the conditioning dimensions.
+    let mut g = independent_leader_model();
+    g.covs[1][0] = -1.0;
+    let e = Scorer::new(&g, 20, [5, 15], [20, 23], JsMethod::default()).unwrap_err();
+    assert!(
+        matches!(&e, IntensityError::NotPositiveDefinite { what } if what.contains("component 1")),
+        "{e}"
+    );
+}

@@ -189,7 +189,7 @@ fn lane_sums(a: &[f32], b: &[f32]) -> (f64, f64) {
     (fold(sa), fold(sb))
 }
 
-/// The sums of a narrow component's ball (`NARROW_MARGIN` in `intensity`), in one pass over
+/// The sums of a narrow component's ball (`intensity::narrow`), in one pass over
 /// the nodes: with the terms t_e = log w_e N_e at the ball's nodes (rows of `nq`, targets
 /// 0..k of f and k..2k of g), the full mixtures f, g, the reduced ones f̄, ḡ (rows not marked
 /// `narrow`) and the share s = Σ_group N_n / Σ_narrow N_n of this ball (the rows marked in
@@ -212,6 +212,8 @@ pub fn ball_sums(
     ljac: f32,
     buf: &mut [f32],
 ) -> (f64, f64) {
+    /// Floor of the node sums before their log or a division: an empty sum counts as ~1e-37
+    /// of the node's reference, not 0 (whose log is −∞).
     const TINY: f32 = 1e-37;
     let (mx, rest) = buf[..8 * nq].split_at_mut(nq);
     let (sf, rest) = rest.split_at_mut(nq);

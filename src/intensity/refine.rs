@@ -143,8 +143,8 @@ impl Refinement {
     }
 }
 
-/// `what` rule with `count` nodes or points: an error unless 1..=max and a future of at most
-/// MAX_FUTURE samples.
+/// Checks a `rule` of `count` nodes or points (`unit`): an error unless 1..=max and a future
+/// of at most MAX_FUTURE samples.
 fn check(
     rule: &'static str,
     unit: &'static str,

@@ -98,7 +98,7 @@ mod tests {
     #[test]
     fn vector_and_baseline_builds_agree_bit_for_bit() {
         // Random 3-D mixtures (K = 4) with fixed covariances, one of f's components narrow
-        // (NARROW_MARGIN); the AVX2 and AVX-512 builds (where the CPU has them) against the
+        // (`narrow`); the AVX2 and AVX-512 builds (where the CPU has them) against the
         // baseline build of the same code.
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
         let mut cov = |s: f64| {
