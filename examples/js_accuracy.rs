@@ -53,7 +53,7 @@ fn run() -> Result<(), String> {
     }
     let model = GmrModel::read(std::path::Path::new(&model_path)).map_err(|e| e.to_string())?;
     let spec = model.spec();
-    let g = model.gmm()?;
+    let g = model.gmm().map_err(|e| e.to_string())?;
     let inputs: Vec<std::path::PathBuf> = args.iter().map(Into::into).collect();
     let resolved = resolve(&inputs).map_err(|e| e.to_string())?;
     let mut conds = Vec::new();

@@ -44,9 +44,12 @@ impl Bins {
             && hi > lo
             && (scale == Scale::Linear || lo > 0.0);
         if !ok {
-            return Err(Error::Usage(format!(
-                "histogram bins: need n > 0 and finite lo < hi (lo > 0 for log bins), got n = {n}, [{lo}, {hi}]"
-            )));
+            return Err(Error::setting(
+                "bins",
+                format!(
+                    "need n > 0 and finite lo < hi (lo > 0 for log bins), got n = {n}, [{lo}, {hi}]"
+                ),
+            ));
         }
         let edges = (0..=n)
             .map(|i| {

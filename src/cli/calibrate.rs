@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use cf_scan::control::calibrate::{NAMES, NutsOptions, Prior, calibrate, read_subset};
+use cf_scan::control::calibrate::{NAMES, calibrate, read_subset};
 use cf_scan::io::AtomicFile;
 use cf_scan::{Error, Result};
 
@@ -16,46 +16,22 @@ pub struct Args {
     /// Calibrate on the rows of this pair only (the study's per-pair setting).
     #[arg(long)]
     pair: Option<String>,
-    #[arg(long, default_value_t = 4)]
-    chains: usize,
-    /// Tuning (warm-up) iterations per chain.
-    #[arg(long, default_value_t = 1000)]
-    tune: u64,
-    /// Kept draws per chain.
-    #[arg(long, default_value_t = 1000)]
-    draws: u64,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    #[arg(long, default_value_t = 0.9)]
-    target_accept: f64,
-    /// Prior sd of log θ (all five parameters); the prior medians are the study's.
-    #[arg(long, default_value_t = 1.0)]
-    prior_sd: f64,
+    #[command(flatten)]
+    nuts: super::flags::NutsArgs,
+    #[command(flatten)]
+    seed: super::flags::SeedArg,
     /// Time step between a row and its next speed, s.
     #[arg(long, default_value_t = 0.2)]
     dt: f64,
 }
 
 pub fn run(a: Args, _quiet: bool) -> Result<()> {
-    if !(a.prior_sd > 0.0 && a.dt > 0.0 && a.target_accept > 0.0 && a.target_accept < 1.0) {
-        return Err(Error::Usage(
-            "--prior-sd and --dt must be positive, --target-accept in (0, 1)".into(),
-        ));
+    if !(a.dt > 0.0) {
+        return Err(Error::Usage("--dt must be positive".into()));
     }
+    let (prior, o) = a.nuts.options(0.9, a.seed.seed, a.dt)?;
     let subset = read_subset(&a.subset, a.pair.as_deref())?;
     let rows = subset.rows;
-    let prior = Prior {
-        log_theta_sd: [a.prior_sd; 5],
-        ..Prior::default()
-    };
-    let o = NutsOptions {
-        chains: a.chains.max(1),
-        tune: a.tune,
-        draws: a.draws.max(4),
-        seed: a.seed,
-        target_accept: a.target_accept,
-        dt: a.dt,
-    };
     let cal = calibrate(&rows, &prior, &o)?;
     for (q, d) in cal.diagnostics.iter().enumerate() {
         println!(

@@ -14,18 +14,15 @@ pub struct Args {
     /// MCAP logs: one JSON object per file (one per line) instead of text.
     #[arg(long)]
     json: bool,
-    /// Fleet-log topics that make a file a car-following log.
-    #[arg(long, default_value = "/ego/state")]
-    ego_topic: String,
-    #[arg(long, default_value = "/perception/objects")]
-    objects_topic: String,
+    #[command(flatten)]
+    topics: super::flags::TopicArgs,
 }
 
 /// Describes an MCAP log, as text or as one line of JSON; Err when it could not be read.
 fn mcap_one(p: &Path, a: &Args) -> Result<()> {
     let opts = cf_scan::ingest::fleet::FleetOptions {
-        ego_topic: a.ego_topic.clone(),
-        objects_topic: a.objects_topic.clone(),
+        ego_topic: a.topics.ego_topic.clone(),
+        objects_topic: a.topics.objects_topic.clone(),
         ..Default::default()
     };
     let j = cf_scan::ingest::fleet::inspect_mcap(p, &opts);
@@ -77,8 +74,8 @@ fn mcap_one(p: &Path, a: &Args) -> Result<()> {
         }
         println!(
             "  car-following topics ({} and {}): {}",
-            a.ego_topic,
-            a.objects_topic,
+            a.topics.ego_topic,
+            a.topics.objects_topic,
             if j["car_following"].as_bool() == Some(true) {
                 "found"
             } else {

@@ -4,6 +4,7 @@ mod calibrate;
 mod convert;
 mod demo;
 mod fit;
+mod flags;
 mod inspect;
 mod pairs;
 mod scan;
@@ -112,21 +113,6 @@ impl cf_scan::scan::Progress for Bars {
     }
 }
 
-const SUBCOMMANDS: [&str; 12] = [
-    "scan",
-    "demo",
-    "synth",
-    "pairs",
-    "fit",
-    "score",
-    "inspect",
-    "convert",
-    "calibrate",
-    "simulate",
-    "study",
-    "help",
-];
-
 /// `cf-scan <inputs...>` is `cf-scan scan <inputs...>`: insert `scan` when the first argument
 /// that is not an option is not a subcommand.
 fn with_default_subcommand(mut args: Vec<std::ffi::OsString>) -> Vec<std::ffi::OsString> {
@@ -136,7 +122,10 @@ fn with_default_subcommand(mut args: Vec<std::ffi::OsString>) -> Vec<std::ffi::O
     });
     if let Some(i) = first {
         let s = args[i + 1].to_string_lossy().to_string();
-        if !SUBCOMMANDS.contains(&s.as_str()) {
+        let known = <Cli as clap::CommandFactory>::command()
+            .get_subcommands()
+            .any(|c| c.get_name() == s || c.get_all_aliases().any(|a| a == s));
+        if !known && s != "help" {
             args.insert(1, "scan".into());
         }
     }
@@ -161,8 +150,43 @@ pub fn run() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("cf-scan: error: {e}");
+            eprintln!("cf-scan: error: {}", explain(&e));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// The flag of a library option (the field name in the library's options).
+fn flag(setting: &str) -> String {
+    match setting {
+        "rate_hz" => "--rate".into(),
+        "min_duration_s" => "--min-duration".into(),
+        "runs" => "--runs".into(),
+        s => format!("--{}", s.replace('_', "-")),
+    }
+}
+
+/// A library error in the command line's terms: settings by their flags, and the flag that
+/// fixes an error where one does.
+fn explain(e: &cf_scan::Error) -> String {
+    use cf_scan::Error as E;
+    use cf_scan::error::{ControlError as C, ModelError as M};
+    match e {
+        E::Setting { setting, msg } => format!("{}: {msg}", flag(setting)),
+        E::OutputDir { why, .. } if *why == cf_scan::io::NOT_EMPTY => {
+            format!("{e} (use --force to replace cf-scan's outputs there)")
+        }
+        E::NoPairs(_) if !e.to_string().contains("could not be read") => {
+            format!("{e} (try a shorter --min-duration)")
+        }
+        E::Model(M::LostPositiveDefiniteness { .. }) => format!("{e}; raise --reg-covar"),
+        E::Model(M::RateMismatch { .. }) => format!("{e} (--rate)"),
+        E::Control(C::ThresholdOfOtherScore { sampled_by, .. }) => {
+            format!("{e}: give --i0 or --switch-by {sampled_by}")
+        }
+        E::Control(C::NoThreshold { .. }) => format!("{e}: give --i0"),
+        E::Control(C::BadSwitch { .. }) => format!("{e}; give --i0/--beta"),
+        E::Control(C::NoPolicies) => format!("{e} (--policies is empty)"),
+        _ => e.to_string(),
     }
 }

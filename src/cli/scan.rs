@@ -67,11 +67,11 @@ pub struct ScanArgs {
     #[arg(long)]
     force: bool,
     #[command(flatten)]
-    js: super::score::JsArgs,
+    js: super::flags::JsArgs,
     #[command(flatten)]
-    fit: super::fit::FitArgs,
+    fit: super::flags::FitArgs,
     #[command(flatten)]
-    ingest: super::pairs::IngestArgs,
+    ingest: super::flags::IngestArgs,
 }
 
 #[derive(Debug, clap::Args)]
@@ -121,7 +121,7 @@ impl ScanArgs {
         Ok(ScanOptions {
             ingest,
             model,
-            js: self.js.method(self.fit.seed),
+            js: self.js.method(self.fit.seed.seed),
             fractions: self.fractions.clone(),
             per: match self.per {
                 PerArg::Pair => Per::Pair,
@@ -131,7 +131,7 @@ impl ScanArgs {
                 ByArg::Js => By::Js,
                 ByArg::W2 => By::W2,
             },
-            seed: self.fit.seed,
+            seed: self.fit.seed.seed,
             bins: BinOptions {
                 bins: self.bins,
                 scale: match self.hist_scale {

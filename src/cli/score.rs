@@ -5,52 +5,11 @@ use std::time::Instant;
 
 use cf_scan::ingest::{Input, resolve};
 use cf_scan::intensity::table::{scores_batch, scores_schema};
-use cf_scan::intensity::{JsMethod, Scorer, Which};
+use cf_scan::intensity::{Scorer, Which};
 use cf_scan::io::BatchWriter;
 use cf_scan::model::GmrModel;
 use cf_scan::scan::{BadInput, read_inputs, score_pairs};
 use cf_scan::{Error, Result};
-
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-enum JsArg {
-    /// Tensor Gauss–Hermite quadrature (deterministic).
-    Quad,
-    /// Monte Carlo as in the study (seeded).
-    Mc,
-}
-
-/// Options of the Jensen–Shannon estimator, shared by `score` and `scan`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct JsArgs {
-    /// JS estimator.
-    #[arg(long, value_enum, default_value_t = JsArg::Quad)]
-    js: JsArg,
-    /// Quadrature nodes per dimension per component (refined per frame unless --no-refine).
-    #[arg(long, default_value_t = 4)]
-    js_nodes: usize,
-    /// Quadrature without the per-frame accuracy check and refinement.
-    #[arg(long)]
-    no_refine: bool,
-    /// Monte Carlo draws per distribution per frame.
-    #[arg(long, default_value_t = 256)]
-    js_samples: usize,
-}
-
-impl JsArgs {
-    /// The estimator; `seed` seeds Monte Carlo.
-    pub fn method(&self, seed: u64) -> JsMethod {
-        match self.js {
-            JsArg::Quad => JsMethod::Quadrature {
-                nodes: self.js_nodes.max(1),
-                adaptive: !self.no_refine,
-            },
-            JsArg::Mc => JsMethod::MonteCarlo {
-                samples: self.js_samples.max(1),
-                seed,
-            },
-        }
-    }
-}
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -64,10 +23,9 @@ pub struct Args {
     #[arg(long)]
     out: PathBuf,
     #[command(flatten)]
-    js: JsArgs,
-    /// Seed of the Monte Carlo estimator.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    js: super::flags::JsArgs,
+    #[command(flatten)]
+    seed: super::flags::SeedArg,
     /// Scores to compute, comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "js,w2")]
     scores: Vec<String>,
@@ -75,7 +33,7 @@ pub struct Args {
     #[arg(long)]
     emit_features: bool,
     #[command(flatten)]
-    ingest: super::pairs::IngestArgs,
+    ingest: super::flags::IngestArgs,
 }
 
 pub fn run(a: Args, quiet: bool) -> Result<()> {
@@ -90,7 +48,7 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
     if !which.js && !which.w2 || a.scores.iter().any(|s| s != "js" && s != "w2") {
         return Err(Error::Usage("--scores takes js, w2 or js,w2".into()));
     }
-    let method = a.js.method(a.seed);
+    let method = a.js.method(a.seed.seed);
     let scorer =
         Scorer::for_model(&model, method).map_err(|e| Error::input(&a.model, e.to_string()))?;
     let resolved = resolve(&a.inputs)?;

@@ -81,8 +81,9 @@ pub struct Args {
     policy_dir: Option<PathBuf>,
     #[command(flatten)]
     switch: SwitchArgs,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+
+    #[command(flatten)]
+    seed: super::flags::SeedArg,
     /// Output directory: table.md, table.csv, simulation.rrd, simulation.json.
     #[arg(long)]
     out: PathBuf,
@@ -90,9 +91,9 @@ pub struct Args {
     #[arg(long)]
     force: bool,
     #[command(flatten)]
-    js: super::score::JsArgs,
+    js: super::flags::JsArgs,
     #[command(flatten)]
-    ingest: super::pairs::IngestArgs,
+    ingest: super::flags::IngestArgs,
 }
 
 struct PairPolicies {
@@ -150,7 +151,7 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
     let opts = a.ingest.options()?;
     model.check_rate(opts.extract.rate_hz)?;
     let spec = model.spec();
-    let scorer = Scorer::for_model(&model, a.js.method(a.seed))
+    let scorer = Scorer::for_model(&model, a.js.method(a.seed.seed))
         .map_err(|e| Error::input(&a.model, e.to_string()))?;
     let staging = Staging::new(&a.out, a.force)?;
 
@@ -197,7 +198,7 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         let (i0, beta) = switch_params(a.switch.i0, a.switch.beta, &pol.int, score)?;
         let o = SimOptions {
             runs: a.switch.runs,
-            seed: a.seed,
+            seed: a.seed.seed,
             i0,
             beta,
             score,
@@ -226,7 +227,7 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         serde_json::json!({
             "model": a.model.display().to_string(),
             "runs": a.switch.runs,
-            "seed": a.seed,
+            "seed": a.seed.seed,
             "policies": strategies,
         }),
     )?;

@@ -16,9 +16,8 @@ pub struct Args {
     /// Minutes per recording (highD recordings are about 15).
     #[arg(long, default_value_t = 15.0)]
     minutes: f64,
-    /// Random seed; the same seed gives the same files.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
+    #[command(flatten)]
+    seed: super::flags::SeedArg,
     /// Lanes per carriageway.
     #[arg(long, default_value_t = 3)]
     lanes: usize,
@@ -28,7 +27,7 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
     let opts = SynthOptions {
         recordings: a.recordings,
         minutes: a.minutes,
-        seed: a.seed,
+        seed: a.seed.seed,
         lanes: a.lanes,
     };
     let pb = super::progress(quiet, a.recordings as u64, "recordings");

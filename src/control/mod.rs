@@ -6,3 +6,5 @@ pub mod calibrate;
 pub mod idm;
 pub mod policy;
 pub mod simulate;
+
+pub use crate::error::ControlError;

@@ -56,7 +56,7 @@ fn is_meta_file(name: &str) -> bool {
 /// with nothing readable is an error.
 pub fn resolve(paths: &[PathBuf]) -> Result<Resolved> {
     if paths.is_empty() {
-        return Err(Error::Usage("no inputs given".into()));
+        return Err(Error::Data("no inputs given".into()));
     }
     let mut out = Resolved::default();
     for p in paths {

@@ -87,15 +87,24 @@ impl ColumnMap {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let m: ColumnMap = serde_json::from_str(&text)
             .map_err(|e| Error::input(path, format!("not a valid mapping file: {e}")))?;
-        m.validate().map_err(|msg| Error::input(path, msg))?;
+        if let Some(msg) = m.problem() {
+            return Err(Error::input(path, msg));
+        }
         Ok(m)
     }
 
-    /// Checks that the fields are known and the required ones are present.
-    pub fn validate(&self) -> std::result::Result<(), String> {
+    /// Checks that the fields are known and the required ones are present
+    /// ([`Error::Setting`] `map` when not).
+    pub fn validate(&self) -> Result<()> {
+        self.problem()
+            .map_or(Ok(()), |m| Err(Error::setting("map", m)))
+    }
+
+    /// What is wrong with the mapping, if anything.
+    fn problem(&self) -> Option<String> {
         for k in self.columns.keys() {
             if !FIELDS.contains(&k.as_str()) && k != "lane" {
-                return Err(format!(
+                return Some(format!(
                     "unknown field `{k}` in the column mapping (known: {}, lane)",
                     FIELDS.join(", ")
                 ));
@@ -103,20 +112,22 @@ impl ColumnMap {
         }
         for req in ["v_follower", "v_leader", "a_follower"] {
             if self.col(req).is_none() {
-                return Err(format!("the column mapping needs `{req}`"));
+                return Some(format!("the column mapping needs `{req}`"));
             }
         }
         if self.col("t").is_none() && (self.col("frame").is_none() || self.frame_rate_hz.is_none())
         {
-            return Err("the column mapping needs `t` (s), or `frame` with `frame_rate_hz`".into());
+            return Some(
+                "the column mapping needs `t` (s), or `frame` with `frame_rate_hz`".into(),
+            );
         }
         let positions = self.col("x_follower").is_some() && self.col("x_leader").is_some();
         if self.col("spacing").is_none() && !positions {
-            return Err(
+            return Some(
                 "the column mapping needs `spacing`, or `x_follower` and `x_leader`".into(),
             );
         }
-        Ok(())
+        None
     }
 }
 
@@ -338,8 +349,8 @@ pub fn read(
             Error::input(
                 path,
                 format!(
-                    "unrecognised pair-table layout (columns: {}); give a column mapping with \
-                     --map FIELD=COLUMN or --mapping FILE (see schemas/pair-table-mapping.md)",
+                    "unrecognised pair-table layout (columns: {}); it needs a column mapping \
+                     (schemas/pair-table-mapping.md)",
                     header.join(",")
                 ),
             )
@@ -348,7 +359,9 @@ pub fn read(
     if let Some(u) = length_unit {
         map.length_unit = u;
     }
-    map.validate().map_err(|m| Error::input(path, m))?;
+    if let Some(m) = map.problem() {
+        return Err(Error::input(path, m));
+    }
     for (field, col) in &map.columns {
         if !header.iter().any(|h| h == col) {
             return Err(Error::input(

@@ -2,8 +2,8 @@
 //! with everything that does not depend on x precomputed.
 
 use super::LN_2PI;
-use super::error::IntensityError;
 use super::gauss::{chol, sub};
+use crate::error::IntensityError;
 use crate::model::Gmm;
 
 /// A joint mixture conditioned on a fixed set of dimensions: `p(y | x) = Σ w_k(x) N(y; m_k(x), C_k)`.
@@ -88,17 +88,7 @@ impl Conditional {
         for c in 0..self.k {
             let mu = &self.mu_x[c * dx..(c + 1) * dx];
             let l = &self.l_x[c * dx * dx..(c + 1) * dx * dx];
-            let mut q = 0.0;
-            for i in 0..dx {
-                let mut s = x[i] - mu[i];
-                let row = &l[i * dx..i * dx + i];
-                for (lij, zj) in row.iter().zip(z.iter()) {
-                    s -= lij * zj;
-                }
-                let zi = s / l[i * dx + i];
-                z[i] = zi;
-                q += zi * zi;
-            }
+            let q = crate::linalg::forward_mahalanobis(&x[..dx], mu, l, z);
             let lw = self.log_pi[c] + self.norm_x[c] - 0.5 * q;
             w[c] = lw;
             maxl = maxl.max(lw);

@@ -8,20 +8,8 @@ pub fn sub(m: &[f64], d: usize, rows: &[usize], cols: &[usize]) -> DMatrix<f64> 
     DMatrix::from_fn(rows.len(), cols.len(), |r, c| m[rows[r] * d + cols[c]])
 }
 
-/// Lower Cholesky factor, row-major, and log-determinant.
-pub fn chol(m: &DMatrix<f64>) -> Option<(Vec<f64>, f64)> {
-    let n = m.nrows();
-    let l = nalgebra::Cholesky::new(m.clone())?.l();
-    let mut out = vec![0.0; n * n];
-    let mut logdet = 0.0;
-    for i in 0..n {
-        for j in 0..=i {
-            out[i * n + j] = l[(i, j)];
-        }
-        logdet += 2.0 * l[(i, i)].ln();
-    }
-    Some((out, logdet))
-}
+/// Lower Cholesky factor, row-major, and log-determinant (the one factorisation of the crate).
+pub use crate::linalg::chol;
 
 /// Symmetric square root of a symmetric positive semi-definite matrix.
 pub fn sqrtm(m: &DMatrix<f64>) -> DMatrix<f64> {

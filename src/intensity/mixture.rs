@@ -2,12 +2,12 @@
 //! fixed, with everything that depends only on those covariances precomputed, and the dispatch
 //! of a frame to the estimator asked for.
 
-use super::error::IntensityError;
 use super::refine::Refinement;
 use super::rules::Quad;
 use super::scorer::{FrameScore, JsMethod, Scratch, Which};
 use super::simd::Simd;
 use super::{LN_2PI, narrow, slab, w2};
+use crate::error::IntensityError;
 
 /// Divergences between two mixtures f (weights w_f, means m_f) and g whose component
 /// covariances are fixed: everything that depends only on the covariances is precomputed.

@@ -19,11 +19,10 @@
 //!   `slab` (crossing slabs sent to the quasi-Monte Carlo level);
 //! - `mc` (Monte Carlo), `w2` (the mixture Wasserstein distance), `simd` (the builds of the
 //!   node loops), `kernels` (the node loops themselves);
-//! - [`audit`], [`gauss`], [`ot`], [`table`], [`error`](IntensityError).
+//! - [`audit`], [`gauss`], [`ot`], [`table`], [`IntensityError`] (in [`crate::error`]).
 
 pub mod audit;
 mod conditional;
-mod error;
 pub mod gauss;
 mod kernels;
 mod mc;
@@ -41,8 +40,8 @@ pub mod table;
 mod testing;
 mod w2;
 
+pub use crate::error::IntensityError;
 pub use conditional::Conditional;
-pub use error::IntensityError;
 pub use mixture::MixtureScorer;
 pub use scorer::{FrameScore, JsMethod, Scorer, Scratch, Which};
 pub use simd::Simd;

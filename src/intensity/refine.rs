@@ -5,10 +5,10 @@
 //! `docs/js-estimator.md`.
 
 use super::audit::js_bound;
-use super::error::IntensityError;
 use super::mixture::MixtureScorer;
 use super::rules::{MAX_FUTURE, MAX_NODES, MAX_POINTS, Quad, Rule};
 use super::scorer::{JsMethod, Scratch};
+use crate::error::IntensityError;
 
 /// A level of the refinement.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

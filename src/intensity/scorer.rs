@@ -3,9 +3,9 @@
 //! frame and hands the two mixtures to [`MixtureScorer`].
 
 use super::conditional::Conditional;
-use super::error::IntensityError;
 use super::mixture::MixtureScorer;
 use super::ot;
+use crate::error::IntensityError;
 use crate::model::Gmm;
 
 /// How the Jensen–Shannon divergence is estimated (the default's levels and special paths:

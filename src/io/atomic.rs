@@ -22,9 +22,9 @@ impl AtomicFile {
     /// Creates the temporary file for `dest` and returns it with its handle.
     pub fn create(dest: impl AsRef<Path>) -> Result<(AtomicFile, File)> {
         let dest = dest.as_ref().to_path_buf();
-        let name = dest
-            .file_name()
-            .ok_or_else(|| Error::Usage(format!("{}: not a file path", dest.display())))?;
+        let name = dest.file_name().ok_or_else(|| Error::NotAFilePath {
+            path: dest.to_path_buf(),
+        })?;
         let mut tmp_name = std::ffi::OsString::from(".");
         tmp_name.push(name);
         tmp_name.push(format!(".tmp-{}", std::process::id()));

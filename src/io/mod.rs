@@ -8,7 +8,7 @@ mod staging;
 
 pub use atomic::AtomicFile;
 pub use parquet::{BatchWriter, open_parquet, read_batches, read_row_group};
-pub use staging::Staging;
+pub use staging::{NOT_EMPTY, Staging};
 
 /// A CSV field, quoted (RFC 4180) when it holds a comma, a quote or a newline.
 pub fn csv_field(s: &str) -> String {

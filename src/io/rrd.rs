@@ -21,7 +21,9 @@ impl RrdFile {
     pub fn create(dest: &Path) -> Result<Self> {
         let name = dest
             .file_name()
-            .ok_or_else(|| Error::Usage(format!("{}: not a file path", dest.display())))?
+            .ok_or_else(|| Error::NotAFilePath {
+                path: dest.to_path_buf(),
+            })?
             .to_string_lossy()
             .to_string();
         // The temporary name keeps `.rrd` so that nothing is confused about the format.

@@ -2,6 +2,9 @@
 
 use std::path::{Path, PathBuf};
 
+/// Why [`Staging::new`] refuses a directory that holds files, without `force`.
+pub const NOT_EMPTY: &str = "directory is not empty";
+
 use crate::{Error, Result};
 
 /// The output directory being written: a sibling staging directory renamed into place when the
@@ -22,20 +25,20 @@ impl Staging {
         let pid = std::process::id();
         if out.exists() {
             if !out.is_dir() {
-                return Err(Error::Usage(format!(
-                    "{}: exists and is not a directory",
-                    out.display()
-                )));
+                return Err(Error::OutputDir {
+                    path: out.to_path_buf(),
+                    why: "exists and is not a directory",
+                });
             }
             let non_empty = std::fs::read_dir(out)
                 .map_err(|e| Error::io(out, e))?
                 .next()
                 .is_some();
             if non_empty && !force {
-                return Err(Error::Usage(format!(
-                    "{}: directory is not empty (use --force to replace cf-scan's outputs there)",
-                    out.display()
-                )));
+                return Err(Error::OutputDir {
+                    path: out.to_path_buf(),
+                    why: NOT_EMPTY,
+                });
             }
             let dir = out.join(format!(".cf-scan-partial-{pid}"));
             std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
@@ -48,7 +51,10 @@ impl Staging {
         } else {
             let name = out
                 .file_name()
-                .ok_or_else(|| Error::Usage(format!("{}: not a directory path", out.display())))?
+                .ok_or_else(|| Error::OutputDir {
+                    path: out.to_path_buf(),
+                    why: "not a directory path",
+                })?
                 .to_string_lossy()
                 .to_string();
             let parent = out.parent().filter(|p| !p.as_os_str().is_empty());

@@ -12,6 +12,7 @@ use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
 
 use super::Gmm;
+use crate::error::ModelError;
 use crate::{Error, Result};
 
 /// EM options.
@@ -298,13 +299,16 @@ pub fn fit(data: &[f64], d: usize, opts: &FitOptions) -> Result<(Gmm, FitReport)
     let n = data.len() / d;
     let k = opts.components;
     if k == 0 {
-        return Err(Error::Usage("--components must be at least 1".into()));
+        return Err(Error::setting("components", "must be at least 1"));
     }
     if n < k * (d + 1) {
-        return Err(Error::Usage(format!(
-            "{n} training windows are too few for {k} components of dimension {d} (need at least {})",
-            k * (d + 1)
-        )));
+        return Err(ModelError::TooFewWindows {
+            windows: n,
+            components: k,
+            dim: d,
+            needed: k * (d + 1),
+        }
+        .into());
     }
     // Standardise.
     let mut mean = vec![0.0; d];
@@ -323,9 +327,7 @@ pub fn fit(data: &[f64], d: usize, opts: &FitOptions) -> Result<(Gmm, FitReport)
     for (i, s) in sd.iter_mut().enumerate() {
         *s = (*s / n as f64).sqrt();
         if s.is_nan() || *s <= 1e-12 {
-            return Err(Error::Usage(format!(
-                "training dimension {i} is constant over all windows; no mixture can be fitted"
-            )));
+            return Err(ModelError::ConstantDimension { dim: i }.into());
         }
     }
     let z: Vec<f64> = data
@@ -355,9 +357,10 @@ pub fn fit(data: &[f64], d: usize, opts: &FitOptions) -> Result<(Gmm, FitReport)
             let chol: Option<Vec<(Vec<f64>, f64)>> =
                 g.covs.iter().map(|c| cholesky(c, d)).collect();
             let Some(chol) = chol else {
-                return Err(Error::Usage(
-                    "a covariance lost positive definiteness; raise --reg-covar".into(),
-                ));
+                return Err(ModelError::LostPositiveDefiniteness {
+                    reg_covar: opts.reg_covar,
+                }
+                .into());
             };
             let st = e_step(&z, d, &g, &chol);
             ll = st.ll / n as f64;
@@ -416,8 +419,9 @@ pub fn fit(data: &[f64], d: usize, opts: &FitOptions) -> Result<(Gmm, FitReport)
 pub fn mean_log_likelihood(g: &Gmm, data: &[f64]) -> Result<f64> {
     let d = g.dim;
     let chol: Option<Vec<(Vec<f64>, f64)>> = g.covs.iter().map(|c| cholesky(c, d)).collect();
-    let chol =
-        chol.ok_or_else(|| Error::Usage("model covariance is not positive definite".into()))?;
+    let chol = chol.ok_or_else(|| ModelError::NotPositiveDefinite {
+        what: "a covariance of the model".into(),
+    })?;
     let st = e_step(data, d, g, &chol);
     Ok(st.ll / (data.len() / d) as f64)
 }

@@ -10,6 +10,8 @@ use crate::features::{Blocks, WindowSpec};
 use crate::io::AtomicFile;
 use crate::{Error, Result};
 
+pub use crate::error::ModelError;
+
 pub use em::{FitOptions, FitReport, fit, mean_log_likelihood};
 pub use train::{PairReservoir, Trial, parse_components, train};
 
@@ -86,43 +88,46 @@ impl GmrModel {
     /// Refuses frames at another rate than the model's (`rate_hz` is the ingest rate).
     pub fn check_rate(&self, rate_hz: f64) -> Result<()> {
         if (self.dt_s * rate_hz - 1.0).abs() > 1e-9 {
-            return Err(Error::Usage(format!(
-                "the model was fitted at dt {} s but --rate is {rate_hz} Hz",
-                self.dt_s
-            )));
+            return Err(ModelError::RateMismatch {
+                model_dt_s: self.dt_s,
+                rate_hz,
+            }
+            .into());
         }
         Ok(())
     }
 
     /// The mixture, after checking shapes.
-    pub fn gmm(&self) -> std::result::Result<Gmm, String> {
+    pub fn gmm(&self) -> std::result::Result<Gmm, ModelError> {
         let spec = self.spec();
         let d = spec.dim();
         let k = self.weights.len();
         if self.format != FORMAT || self.version != 1 {
-            return Err(format!(
+            return Err(ModelError::Malformed(format!(
                 "not a {FORMAT} version 1 file (format `{}`, version {})",
                 self.format, self.version
-            ));
+            )));
         }
         if k == 0 || self.means.len() != k || self.covariances.len() != k {
-            return Err("weights, means and covariances must have the same length K >= 1".into());
-        }
-        if self.dims.len() != d || self.blocks != spec.blocks() {
-            return Err(format!(
-                "dims/blocks do not match history_steps {} and future_steps {}",
-                self.history_steps, self.future_steps
+            return Err(ModelError::Malformed(
+                "weights, means and covariances must have the same length K >= 1".into(),
             ));
         }
+        if self.dims.len() != d || self.blocks != spec.blocks() {
+            return Err(ModelError::Malformed(format!(
+                "dims/blocks do not match history_steps {} and future_steps {}",
+                self.history_steps, self.future_steps
+            )));
+        }
         if self.dt_s.is_nan() || self.dt_s <= 0.0 {
-            return Err("dt_s must be positive".into());
+            return Err(ModelError::Malformed("dt_s must be positive".into()));
         }
         let mut covs = Vec::with_capacity(k);
         for (c, (m, s)) in self.means.iter().zip(&self.covariances).enumerate() {
             if m.len() != d || s.len() != d || s.iter().any(|r| r.len() != d) {
-                return Err(format!(
+                return Err(ModelError::Malformed(format!(
                     "component {c}: mean or covariance is not of dimension {d}"
-                ));
+                )));
             }
             covs.push(s.iter().flatten().copied().collect::<Vec<f64>>());
         }
@@ -133,7 +138,9 @@ impl GmrModel {
             .chain(covs.iter().flatten())
             .all(|v| v.is_finite());
         if !all_finite || self.weights.iter().any(|w| *w <= 0.0) {
-            return Err("weights must be positive and all numbers finite".into());
+            return Err(ModelError::Malformed(
+                "weights must be positive and all numbers finite".into(),
+            ));
         }
         let sum: f64 = self.weights.iter().sum();
         Ok(Gmm {
@@ -148,7 +155,7 @@ impl GmrModel {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let m: GmrModel = serde_json::from_str(&text)
             .map_err(|e| Error::input(path, format!("not a model file: {e}")))?;
-        m.gmm().map_err(|e| Error::input(path, e))?;
+        m.gmm().map_err(|e| Error::input(path, e.to_string()))?;
         Ok(m)
     }
 

@@ -84,7 +84,10 @@ pub fn train(
     inputs: &[String],
 ) -> Result<(GmrModel, Vec<Trial>)> {
     if ks.is_empty() {
-        return Err(Error::Usage("no number of components to try".into()));
+        return Err(Error::setting(
+            "components",
+            "no number of components to try",
+        ));
     }
     let refs: Vec<&Pair> = pairs.iter().collect();
     let data = training_windows(&refs, &spec, dt);
@@ -121,10 +124,10 @@ pub fn train(
     Ok((model, trials))
 }
 
-/// Parses `--components`: a number, or `auto` for every K of `range` (`A..=B`).
+/// Parses the number of components: a number, or `auto` for every K of `range` (`A..=B`).
 pub fn parse_components(components: &str, range: &str) -> Result<Vec<usize>> {
     if components.trim() == "auto" {
-        let bad = || Error::Usage(format!("--k-range expects A..=B, got `{range}`"));
+        let bad = || Error::setting("k_range", format!("expects A..=B, got `{range}`"));
         let (a, b) = range.split_once("..=").ok_or_else(bad)?;
         let (a, b): (usize, usize) = (
             a.trim().parse().map_err(|_| bad())?,
@@ -137,9 +140,10 @@ pub fn parse_components(components: &str, range: &str) -> Result<Vec<usize>> {
     } else {
         match components.trim().parse::<usize>() {
             Ok(k) if k > 0 => Ok(vec![k]),
-            _ => Err(Error::Usage(format!(
-                "--components expects a positive number or `auto`, got `{components}`"
-            ))),
+            _ => Err(Error::setting(
+                "components",
+                format!("expects a positive number or `auto`, got `{components}`"),
+            )),
         }
     }
 }

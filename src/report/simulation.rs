@@ -42,7 +42,7 @@ pub fn write_simulation(
         let p = pairs
             .iter()
             .find(|p| p.pair_id == s.pair_id)
-            .ok_or_else(|| Error::Usage(format!("pair `{}` is not loaded", s.pair_id)))?;
+            .ok_or_else(|| Error::Data(format!("pair `{}` is not loaded", s.pair_id)))?;
         rr.add_pair(p, s)?;
     }
     rr.finish(&md)?;

@@ -1,7 +1,10 @@
-//! The main job end to end (`cf-scan scan`): extract pairs, fit (or load) the model, score
-//! every frame, build population histograms, sample the training subsets, write the datasets,
-//! the review recording and a summary — all into one output directory that appears complete or
-//! not at all.
+//! The main job end to end (`cf-scan scan`) as stages: read the inputs into the frame table
+//! ([`read`]), fit or load the model, score every frame ([`score`]) and summarise the scores into
+//! a mergeable [`Partial`] ([`partial`]), merge partials, sample the subsets and compute the
+//! statistics ([`findings`]), and write the datasets, review recording, histograms and summary
+//! ([`write`], [`summary`]) — all into one output directory that appears complete or not at
+//! all. [`scan_part`], [`merge`] and [`write_outputs`] run the same stages over parts of the
+//! inputs (`docs/architecture.md`).
 //!
 //! Memory stays bounded by the largest input plus the scores (a few tens of bytes per frame):
 //! pairs are written to `frames.parquet` one input (one row group) at a time while a reservoir
@@ -246,7 +249,7 @@ pub fn scan_part(
     opts: &ScanOptions,
     progress: &dyn Progress,
 ) -> Result<Partial> {
-    let scorer = Scorer::for_model(model, opts.js).map_err(|e| Error::Usage(e.to_string()))?;
+    let scorer = Scorer::for_model(model, opts.js)?;
     let mut fw = FrameWriter::create(frames)?;
     let reads = read_inputs(
         inputs,
@@ -301,8 +304,9 @@ fn check_fractions(fractions: &[f64]) -> Result<()> {
             .iter()
             .any(|p| !(p.is_finite() && *p > 0.0 && *p <= 50.0))
     {
-        return Err(Error::Usage(
-            "--fractions takes percentages in (0, 50], e.g. 3,10,30".into(),
+        return Err(Error::setting(
+            "fractions",
+            "takes percentages in (0, 50], e.g. 3,10,30",
         ));
     }
     Ok(())
@@ -325,7 +329,7 @@ fn check_some_pairs(reads: &[InputRead]) -> Result<()> {
         reads.len()
     );
     if failed.is_empty() {
-        msg.push_str("; try a shorter --min-duration)");
+        msg.push(')');
     } else {
         msg.push_str(&format!(", {} could not be read)", failed.len()));
         for (p, e) in failed.iter().take(20) {
@@ -335,7 +339,7 @@ fn check_some_pairs(reads: &[InputRead]) -> Result<()> {
             msg.push_str(&format!("\n  ... and {} more", failed.len() - 20));
         }
     }
-    Err(Error::Usage(msg))
+    Err(Error::NoPairs(msg))
 }
 
 /// The train stage: fits the model on the reservoir's pairs, or reads it; with the EM trials
@@ -358,7 +362,7 @@ fn obtain_model(
             let seen = reservoir.seen();
             let train_pairs = reservoir.into_pairs();
             if train_pairs.is_empty() {
-                return Err(Error::Usage(format!(
+                return Err(Error::Data(format!(
                     "no pair is long enough for one training window ({} + {} samples)",
                     spec.history, spec.future
                 )));
@@ -374,7 +378,7 @@ fn obtain_model(
             let m = GmrModel::read(p)?;
             Ok((m, Vec::new(), format!("read from {}", p.display())))
         }
-        (ModelSource::Fit { .. }, None) => Err(Error::Usage(
+        (ModelSource::Fit { .. }, None) => Err(Error::Data(
             "a model to fit needs the reservoir of training pairs".into(),
         )),
     }

@@ -198,10 +198,10 @@ pub fn merge(parts: Vec<Partial>) -> Result<Partial> {
     let mut parts = parts.into_iter();
     let mut out = parts
         .next()
-        .ok_or_else(|| Error::Usage("no partial to merge".into()))?;
+        .ok_or_else(|| Error::Data("no partial to merge".into()))?;
     for p in parts {
         if p.hist.scores != out.hist.scores {
-            return Err(Error::Usage(
+            return Err(Error::Data(
                 "partials with different histogram bins (scored under different models or bin options) cannot be merged".into(),
             ));
         }
@@ -226,7 +226,7 @@ pub fn merge(parts: Vec<Partial>) -> Result<Partial> {
         .windows(2)
         .find(|w| w[0].read.index == w[1].read.index)
     {
-        return Err(Error::Usage(format!(
+        return Err(Error::Data(format!(
             "input {} ({}) is in two partials",
             w[0].read.index, w[0].read.path
         )));

@@ -135,13 +135,13 @@ pub fn generate(
     mut progress: impl FnMut(usize),
 ) -> Result<Vec<SynthRecording>> {
     if opts.recordings == 0 || opts.recordings > 99 {
-        return Err(Error::Usage("--recordings must be between 1 and 99".into()));
+        return Err(Error::setting("recordings", "must be between 1 and 99"));
     }
     if !(opts.minutes.is_finite() && opts.minutes > 0.0 && opts.minutes <= 120.0) {
-        return Err(Error::Usage("--minutes must be in (0, 120]".into()));
+        return Err(Error::setting("minutes", "must be in (0, 120]"));
     }
     if !(2..=4).contains(&opts.lanes) {
-        return Err(Error::Usage("--lanes must be 2, 3 or 4".into()));
+        return Err(Error::setting("lanes", "must be 2, 3 or 4"));
     }
     std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
     let mut out = Vec::new();

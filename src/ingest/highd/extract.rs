@@ -48,9 +48,10 @@ pub const HISTORICAL_RULES: [&str; 5] = [
 /// The stride from `frame_rate` to `rate_hz`, or an error naming `what` if it does not divide.
 pub fn stride(frame_rate: f64, rate_hz: f64, what: &std::path::Path) -> Result<usize> {
     if !(rate_hz.is_finite() && rate_hz > 0.0) {
-        return Err(Error::Usage(format!(
-            "--rate must be positive, got {rate_hz}"
-        )));
+        return Err(Error::setting(
+            "rate_hz",
+            format!("must be positive, got {rate_hz}"),
+        ));
     }
     let r = frame_rate / rate_hz;
     let k = r.round();

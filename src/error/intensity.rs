@@ -5,9 +5,9 @@
 /// Why a scorer could not be prepared.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum IntensityError {
-    /// The model file's mixture is malformed (the model's own check, passed on).
-    #[error("{0}")]
-    Model(String),
+    /// The model's mixture is malformed (the model's own check, passed on).
+    #[error(transparent)]
+    Model(#[from] super::ModelError),
     /// A covariance block that must be positive definite is not (`what` names which).
     #[error("{what} is not positive definite")]
     NotPositiveDefinite { what: String },
