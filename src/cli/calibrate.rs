@@ -26,7 +26,7 @@ pub struct Args {
 }
 
 pub fn run(a: Args, _quiet: bool) -> Result<()> {
-    if !(a.dt > 0.0) {
+    if a.dt.is_nan() || a.dt <= 0.0 {
         return Err(Error::Usage("--dt must be positive".into()));
     }
     let (prior, o) = a.nuts.options(0.9, a.seed.seed, a.dt)?;

@@ -225,7 +225,6 @@ pub fn scan(
     let score_secs = t.elapsed().as_secs_f64();
     let part = merge(vec![part])?;
     lap("score", t);
-    drop(lap);
     let run = summary::RunInfo {
         inputs,
         skipped: &resolved.skipped,

@@ -187,7 +187,7 @@ pub fn simulate_test_pairs(
             keep_runs: o.keep_runs,
         };
         let pols = Policies { int, non, rand };
-        let s = simulate_pair(&pairs[pi], &pols, &scorer, &o.spec, dt, &o.strategies, &so)?;
+        let s = simulate_pair(&pairs[pi], &pols, scorer, &o.spec, dt, &o.strategies, &so)?;
         steps += s.total_steps();
         sims.push(s);
         progress.inc(1);
