@@ -343,9 +343,100 @@ pub fn read(
     opts: &ExtractOptions,
 ) -> Result<PairTableResult> {
     let header = read_header(path)?;
+    let (layout, map) = resolve_mapping(path, &header, map, length_unit)?;
+    let (c, n) = load_columns(path, &header, &map)?;
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let series = group_series(&c, n, &stem);
+    let mut summary = SourceSummary {
+        source: path.display().to_string(),
+        recording: if series.len() == 1 {
+            series[0].recording.clone()
+        } else {
+            c.recs
+                .as_ref()
+                .map(|r| {
+                    let mut u: Vec<&String> = r.iter().collect();
+                    u.sort();
+                    u.dedup();
+                    u.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(",")
+                })
+                .unwrap_or_else(|| stem.clone())
+        },
+        layout: layout.name().into(),
+        ..Default::default()
+    };
+    summary.declare(&["too_short"]);
+
+    let rate = source_rate(path, &series, &c.t, opts, &mut summary)?;
+    let checks = column_checks(&c, &map, n, &mut summary);
+    let pairs = build_pairs(path, &c, &series, layout, &stem, rate, opts, &mut summary);
+    summary.pairs = pairs.len();
+    summary.frames = pairs.iter().map(|p| p.samples.len()).sum();
+    Ok(PairTableResult {
+        pairs,
+        summary,
+        checks,
+    })
+}
+
+/// The mapped columns of a pair table, lengths, speeds and accelerations in metres; `None`
+/// where the table does not have the field.
+struct Columns {
+    /// Time, s.
+    t: Vec<f64>,
+    frame_col: Option<Vec<f64>>,
+    v_f: Vec<f64>,
+    a_f: Vec<f64>,
+    v_l: Vec<f64>,
+    a_l: Option<Vec<Option<f64>>>,
+    x_f: Option<Vec<f64>>,
+    x_l: Option<Vec<f64>>,
+    len_f: Option<Vec<f64>>,
+    len_l: Option<Vec<f64>>,
+    spacing: Option<Vec<f64>>,
+    dv_file: Option<Vec<f64>>,
+    lane: Option<Vec<String>>,
+    keys: Option<Vec<String>>,
+    recs: Option<Vec<String>>,
+    fids: Option<Vec<String>>,
+    lids: Option<Vec<String>>,
+    position_ref: PositionRef,
+}
+
+impl Columns {
+    /// The gap of row `i` from positions and lengths, if the table has positions.
+    fn derived_gap(&self, i: usize) -> Option<f64> {
+        let (xf, xl) = (self.x_f.as_ref()?[i], self.x_l.as_ref()?[i]);
+        let len = match self.position_ref {
+            PositionRef::Front => self.len_l.as_ref().map_or(0.0, |v| v[i]),
+            PositionRef::Rear => self.len_f.as_ref().map_or(0.0, |v| v[i]),
+        };
+        Some(xl - xf - len)
+    }
+
+    /// The gap of row `i`: the file's spacing, else derived from positions.
+    fn gap_of(&self, i: usize) -> f64 {
+        match &self.spacing {
+            Some(s) => s[i],
+            None => self.derived_gap(i).expect("validated: positions present"),
+        }
+    }
+}
+
+/// The layout and column mapping of `path` (detected from `header` unless `map` is given), with
+/// the mapping's length unit overridden by `length_unit`; an error if a mapped column is absent.
+fn resolve_mapping(
+    path: &Path,
+    header: &[String],
+    map: Option<&ColumnMap>,
+    length_unit: Option<LengthUnit>,
+) -> Result<(Layout, ColumnMap)> {
     let (layout, mut map) = match map {
         Some(m) => (Layout::Mapped, m.clone()),
-        None => detect(&header).ok_or_else(|| {
+        None => detect(header).ok_or_else(|| {
             Error::input(
                 path,
                 format!(
@@ -370,6 +461,12 @@ pub fn read(
             ));
         }
     }
+    Ok((layout, map))
+}
+
+/// Reads the mapped columns of `path` (lengths, speeds and accelerations in metres) and the
+/// number of rows.
+fn load_columns(path: &Path, header: &[String], map: &ColumnMap) -> Result<(Columns, usize)> {
     let str_fields = ["pair", "recording", "follower_id", "leader_id"];
     let kind_of = |c: &str| {
         let field = map
@@ -387,7 +484,7 @@ pub fn read(
     let mut project: Vec<String> = map.columns.values().cloned().collect();
     project.sort();
     project.dedup();
-    let table = CsvTable::read(path, &header, kind_of, Some(&project))?;
+    let table = CsvTable::read(path, header, kind_of, Some(&project))?;
     if table.rows() == 0 {
         return Err(Error::input(path, "the table has a header but no rows"));
     }
@@ -438,28 +535,49 @@ pub fn read(
     let recs = strs("recording")?;
     let fids = strs("follower_id")?;
     let lids = strs("leader_id")?;
-    let stem = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().to_string())
-        .unwrap_or_default();
+    Ok((
+        Columns {
+            t,
+            frame_col,
+            v_f,
+            a_f,
+            v_l,
+            a_l,
+            x_f,
+            x_l,
+            len_f,
+            len_l,
+            spacing,
+            dv_file,
+            lane,
+            keys,
+            recs,
+            fids,
+            lids,
+            position_ref: map.position_ref,
+        },
+        table.rows(),
+    ))
+}
 
-    // Group rows into series by pair key, in order of first appearance.
-    let n = table.rows();
+/// Rows grouped into series by pair key, in order of first appearance.
+fn group_series(c: &Columns, n: usize, stem: &str) -> Vec<Series> {
     let mut series: Vec<Series> = Vec::new();
     let mut index: HashMap<String, usize> = HashMap::new();
     for i in 0..n {
-        let key = keys.as_ref().map(|k| k[i].clone()).unwrap_or_default();
+        let key = c.keys.as_ref().map(|k| k[i].clone()).unwrap_or_default();
         let j = *index.entry(key.clone()).or_insert_with(|| {
             series.push(Series {
                 key,
-                recording: recs
+                recording: c
+                    .recs
                     .as_ref()
                     .map(|r| r[i].clone())
-                    .unwrap_or_else(|| stem.clone()),
-                follower_id: fids.as_ref().and_then(|f| parse_id(&f[i])),
-                leader_id: lids.as_ref().and_then(|l| parse_id(&l[i])),
-                len_foll: len_f.as_ref().map(|v| v[i]),
-                len_lead: len_l.as_ref().map(|v| v[i]),
+                    .unwrap_or_else(|| stem.to_string()),
+                follower_id: c.fids.as_ref().and_then(|f| parse_id(&f[i])),
+                leader_id: c.lids.as_ref().and_then(|l| parse_id(&l[i])),
+                len_foll: c.len_f.as_ref().map(|v| v[i]),
+                len_lead: c.len_l.as_ref().map(|v| v[i]),
                 rows: Vec::new(),
             });
             series.len() - 1
@@ -467,28 +585,20 @@ pub fn read(
         series[j].rows.push(i);
     }
 
-    let mut summary = SourceSummary {
-        source: path.display().to_string(),
-        recording: if series.len() == 1 {
-            series[0].recording.clone()
-        } else {
-            recs.as_ref()
-                .map(|r| {
-                    let mut u: Vec<&String> = r.iter().collect();
-                    u.sort();
-                    u.dedup();
-                    u.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(",")
-                })
-                .unwrap_or_else(|| stem.clone())
-        },
-        layout: layout.name().into(),
-        ..Default::default()
-    };
-    summary.declare(&["too_short"]);
+    series
+}
 
-    // Source rate from the median time step over the whole file.
+/// The source period (median time step over the whole file, s) and rate, and the stride to
+/// the output rate (None: linear interpolation); notes go into `summary`.
+fn source_rate(
+    path: &Path,
+    series: &[Series],
+    t: &[f64],
+    opts: &ExtractOptions,
+    summary: &mut SourceSummary,
+) -> Result<(f64, f64, Option<usize>)> {
     let mut dts: Vec<f64> = Vec::new();
-    for s in &series {
+    for s in series {
         for w in s.rows.windows(2) {
             let dt = t[w[1]] - t[w[0]];
             if dt.is_nan() || dt <= 0.0 {
@@ -536,22 +646,24 @@ pub fn read(
             ));
         };
 
-    // Consistency of the file's own dv and spacing with speeds and positions.
-    let derived_gap = |i: usize| -> Option<f64> {
-        let (xf, xl) = (x_f.as_ref()?[i], x_l.as_ref()?[i]);
-        let len = match map.position_ref {
-            PositionRef::Front => len_l.as_ref().map_or(0.0, |v| v[i]),
-            PositionRef::Rear => len_f.as_ref().map_or(0.0, |v| v[i]),
-        };
-        Some(xl - xf - len)
-    };
+    Ok((dt_src, src_rate, stride))
+}
+
+/// Consistency of the file's own dv and spacing with speeds and positions; notes go into
+/// `summary`.
+fn column_checks(
+    cols: &Columns,
+    map: &ColumnMap,
+    n: usize,
+    summary: &mut SourceSummary,
+) -> Vec<ColumnCheck> {
     let mut checks = Vec::new();
-    if let Some(dvf) = &dv_file {
+    if let Some(dvf) = &cols.dv_file {
         let mut c = ColumnCheck::new("dv", "v_follower - v_leader", DV_TOLERANCE);
         let mut opposite = ColumnCheck::new("dv", "v_leader - v_follower", DV_TOLERANCE);
         for i in 0..n {
-            c.add(dvf[i], v_f[i] - v_l[i]);
-            opposite.add(dvf[i], v_l[i] - v_f[i]);
+            c.add(dvf[i], cols.v_f[i] - cols.v_l[i]);
+            opposite.add(dvf[i], cols.v_l[i] - cols.v_f[i]);
         }
         c.finish();
         opposite.finish();
@@ -563,15 +675,15 @@ pub fn read(
         summary.notes.push(c.note());
         checks.push(c);
     }
-    let positions = x_f.is_some() && x_l.is_some();
-    if let (Some(sp), true) = (&spacing, positions) {
+    let positions = cols.x_f.is_some() && cols.x_l.is_some();
+    if let (Some(sp), true) = (&cols.spacing, positions) {
         let what = match map.position_ref {
             PositionRef::Front => "x_leader - x_follower - leader_length",
             PositionRef::Rear => "x_leader - x_follower - follower_length",
         };
         let mut c = ColumnCheck::new("spacing", what, SPACING_TOLERANCE);
         for (i, &s) in sp.iter().enumerate() {
-            if let Some(g) = derived_gap(i) {
+            if let Some(g) = cols.derived_gap(i) {
                 c.add(s, g);
             }
         }
@@ -579,7 +691,7 @@ pub fn read(
         summary.notes.push(c.note());
         checks.push(c);
     }
-    if spacing.is_some() {
+    if cols.spacing.is_some() {
         summary
             .notes
             .push("gap taken from the file's spacing column".into());
@@ -594,33 +706,45 @@ pub fn read(
             .push("converted from feet (1 ft = 0.3048 m)".into());
     }
 
-    let gap_of = |i: usize| -> f64 {
-        match &spacing {
-            Some(s) => s[i],
-            None => derived_gap(i).expect("validated: positions present"),
-        }
-    };
+    checks
+}
+
+/// The pairs of every series: split at non-finite values, non-positive gaps and time gaps,
+/// resampled to the output rate; counts and notes go into `summary`.
+#[allow(clippy::too_many_arguments)]
+fn build_pairs(
+    path: &Path,
+    c: &Columns,
+    series: &[Series],
+    layout: Layout,
+    stem: &str,
+    (dt_src, src_rate, stride): (f64, f64, Option<usize>),
+    opts: &ExtractOptions,
+    summary: &mut SourceSummary,
+) -> Vec<Pair> {
     let mut dropped_non_finite = 0usize;
     let mut dropped_gap = 0usize;
     let mut splits_time = 0usize;
     let min_src = (opts.min_duration_s * src_rate).round().max(1.0) as usize;
     let mut pairs = Vec::new();
-    for s in &series {
+    for s in series {
         // Split into runs of valid samples without time gaps.
         let mut runs: Vec<Vec<usize>> = Vec::new();
         let mut cur: Vec<usize> = Vec::new();
         for &i in &s.rows {
-            let finite = [t[i], v_f[i], a_f[i], v_l[i], gap_of(i)]
+            let finite = [c.t[i], c.v_f[i], c.a_f[i], c.v_l[i], c.gap_of(i)]
                 .iter()
                 .all(|v| v.is_finite())
-                && a_l.as_ref().is_none_or(|a| a[i].is_none_or(f64::is_finite));
-            let ok = finite && gap_of(i) > 0.0;
+                && c.a_l
+                    .as_ref()
+                    .is_none_or(|a| a[i].is_none_or(f64::is_finite));
+            let ok = finite && c.gap_of(i) > 0.0;
             if !finite {
                 dropped_non_finite += 1;
             } else if !ok {
                 dropped_gap += 1;
             }
-            let gap_in_time = cur.last().is_some_and(|&p| t[i] - t[p] > 1.5 * dt_src);
+            let gap_in_time = cur.last().is_some_and(|&p| c.t[i] - c.t[p] > 1.5 * dt_src);
             if (!ok || gap_in_time) && !cur.is_empty() {
                 if ok {
                     splits_time += 1;
@@ -644,30 +768,30 @@ pub fn read(
                 &run,
                 stride,
                 opts.rate_hz,
-                &t,
+                &c.t,
                 |i, out: &mut Samples, w: Option<(usize, f64)>| {
                     let lerp = |v: &[f64]| match w {
                         None => v[i],
                         Some((j, f)) => v[i] + f * (v[j] - v[i]),
                     };
                     out.frame
-                        .push(frame_col.as_ref().map_or(i as i64, |f| f[i] as i64));
-                    let vf = lerp(&v_f);
-                    let vl = lerp(&v_l);
+                        .push(c.frame_col.as_ref().map_or(i as i64, |f| f[i] as i64));
+                    let vf = lerp(&c.v_f);
+                    let vl = lerp(&c.v_l);
                     out.v_foll.push(vf);
-                    out.a_foll.push(lerp(&a_f));
+                    out.a_foll.push(lerp(&c.a_f));
                     out.v_lead.push(vl);
-                    out.a_lead.push(a_l.as_ref().and_then(|a| match w {
+                    out.a_lead.push(c.a_l.as_ref().and_then(|a| match w {
                         None => a[i],
                         Some((j, f)) => Some(a[i]? + f * (a[j]? - a[i]?)),
                     }));
                     out.dv.push(vf - vl);
                     let g = match w {
-                        None => gap_of(i),
-                        Some((j, f)) => gap_of(i) + f * (gap_of(j) - gap_of(i)),
+                        None => c.gap_of(i),
+                        Some((j, f)) => c.gap_of(i) + f * (c.gap_of(j) - c.gap_of(i)),
                     };
                     out.gap.push(g);
-                    out.lane.push(lane.as_ref().and_then(|l| parse_id(&l[i])));
+                    out.lane.push(c.lane.as_ref().and_then(|l| parse_id(&l[i])));
                 },
             );
             let pair_id = match layout {
@@ -677,7 +801,7 @@ pub fn read(
                     s.follower_id.map_or("?".into(), |v| v.to_string()),
                     s.leader_id.map_or("?".into(), |v| v.to_string())
                 ),
-                _ if keys.is_some() => format!("{stem}:{}:{k}", s.key),
+                _ if c.keys.is_some() => format!("{stem}:{}:{k}", s.key),
                 _ => format!("{stem}:{k}"),
             };
             pairs.push(Pair {
@@ -707,13 +831,7 @@ pub fn read(
             "{splits_time} pairs split at time gaps longer than 1.5 sample periods"
         ));
     }
-    summary.pairs = pairs.len();
-    summary.frames = pairs.iter().map(|p| p.samples.len()).sum();
-    Ok(PairTableResult {
-        pairs,
-        summary,
-        checks,
-    })
+    pairs
 }
 
 /// Resamples one run of source rows: exact striding when `stride` is given, otherwise linear

@@ -106,12 +106,23 @@ impl ReviewWriter {
         })
     }
 
-    /// Logs one pair.
+    /// Logs one pair: the series' styles, the static scene, every frame, and its tab.
     pub fn add_pair(&mut self, r: &ReviewPair) -> Result<()> {
+        let base = format!("pairs/{}", path_safe(&r.pair.pair_id));
+        let geo = TopDown::of(r.pair);
+        self.log_styles(r, &base)?;
+        self.log_scene(r, &base, &geo)?;
+        self.log_frames(r, &base, &geo)?;
+        self.file.rec().reset_time();
+        self.tabs.push(pair_tab(r, &base));
+        self.pairs += 1;
+        Ok(())
+    }
+
+    /// The static styles of the pair's series: names, colours, subset markers.
+    fn log_styles(&self, r: &ReviewPair, base: &str) -> Result<()> {
         let rec = self.file.rec();
         let s = &r.pair.samples;
-        let id = path_safe(&r.pair.pair_id);
-        let base = format!("pairs/{id}");
         let e = |e: rerun::RecordingStreamError| self.file.err(e);
         let line = |path: &str, name: &str, color: [u8; 3]| -> Result<()> {
             rec.log_static(
@@ -173,11 +184,15 @@ impl ReviewWriter {
                 )?;
             }
         }
-        let len_f = r.pair.len_foll.unwrap_or(4.5);
-        let len_l = r.pair.len_lead.unwrap_or(4.5);
-        let max_gap = s.gap.iter().copied().fold(0.0f64, f64::max);
-        let x_end = max_gap + len_l + 10.0;
-        let x_start = -len_f - 15.0;
+        Ok(())
+    }
+
+    /// The lane lines and the pair's info document.
+    fn log_scene(&self, r: &ReviewPair, base: &str, geo: &TopDown) -> Result<()> {
+        let rec = self.file.rec();
+        let s = &r.pair.samples;
+        let e = |e: rerun::RecordingStreamError| self.file.err(e);
+        let TopDown { x_start, x_end, .. } = *geo;
         let lane_w = 3.75f32;
         rec.log_static(
             format!("{base}/topdown/lane"),
@@ -211,6 +226,22 @@ impl ReviewWriter {
         )
         .map_err(e)?;
 
+        Ok(())
+    }
+
+    /// Every sample of the pair on `pair_time` and `recording_time`: the series, the scores,
+    /// the subset markers and the top-down view.
+    fn log_frames(&self, r: &ReviewPair, base: &str, geo: &TopDown) -> Result<()> {
+        let rec = self.file.rec();
+        let s = &r.pair.samples;
+        let e = |e: rerun::RecordingStreamError| self.file.err(e);
+        let TopDown {
+            len_f,
+            len_l,
+            x_start,
+            x_end,
+        } = *geo;
+        let by = r.by;
         let t0 = s.t_s.first().copied().unwrap_or(0.0);
         let mut x_f = 0.0f64; // distance the follower has driven, m
         let mut score_row = 0usize;
@@ -304,37 +335,8 @@ impl ReviewWriter {
             )
             .map_err(e)?;
         }
-        rec.reset_time();
-
-        let ts = |name: &str, path: String| -> ContainerLike {
-            TimeSeriesView::new(name).with_origin(path.as_str()).into()
-        };
-        let tab = Vertical::new([
-            Horizontal::new([
-                ts("speed [m/s]", format!("/{base}/speed")),
-                ts("gap [m]", format!("/{base}/gap")),
-                ts("acceleration [m/s²]", format!("/{base}/accel")),
-            ])
-            .into(),
-            Horizontal::new([
-                ts("js [nats]", format!("/{base}/js")),
-                ts("w2 [m/s²]", format!("/{base}/w2")),
-                TextDocumentView::new("pair")
-                    .with_origin(format!("/{base}/info").as_str())
-                    .into(),
-            ])
-            .into(),
-            Spatial2DView::new("top-down, follower frame [m]")
-                .with_origin(format!("/{base}/topdown").as_str())
-                .into(),
-        ])
-        .with_name(format!("{} ({})", r.pair.pair_id, r.reason))
-        .into();
-        self.tabs.push(tab);
-        self.pairs += 1;
         Ok(())
     }
-
     /// Logs the population histograms and the summary, sends the blueprint and moves the file
     /// into place.
     pub fn finish(mut self, hists: &[ReviewHistogram], summary_md: &str) -> Result<usize> {
@@ -382,5 +384,59 @@ impl ReviewWriter {
         let pairs = self.pairs;
         self.file.finish(blueprint)?;
         Ok(pairs)
+    }
+}
+
+/// The pair's tab of the blueprint.
+fn pair_tab(r: &ReviewPair, base: &str) -> ContainerLike {
+    let ts = |name: &str, path: String| -> ContainerLike {
+        TimeSeriesView::new(name).with_origin(path.as_str()).into()
+    };
+    Vertical::new([
+        Horizontal::new([
+            ts("speed [m/s]", format!("/{base}/speed")),
+            ts("gap [m]", format!("/{base}/gap")),
+            ts("acceleration [m/s²]", format!("/{base}/accel")),
+        ])
+        .into(),
+        Horizontal::new([
+            ts("js [nats]", format!("/{base}/js")),
+            ts("w2 [m/s²]", format!("/{base}/w2")),
+            TextDocumentView::new("pair")
+                .with_origin(format!("/{base}/info").as_str())
+                .into(),
+        ])
+        .into(),
+        Spatial2DView::new("top-down, follower frame [m]")
+            .with_origin(format!("/{base}/topdown").as_str())
+            .into(),
+    ])
+    .with_name(format!("{} ({})", r.pair.pair_id, r.reason))
+    .into()
+}
+
+/// Where the top-down view draws the two vehicles and the lane, m (follower frame).
+#[derive(Debug, Clone, Copy)]
+struct TopDown {
+    len_f: f64,
+    len_l: f64,
+    x_start: f64,
+    x_end: f64,
+}
+
+impl TopDown {
+    fn of(p: &Pair) -> TopDown {
+        let s = &p.samples;
+        let len_f = p.len_foll.unwrap_or(4.5);
+        let len_l = p.len_lead.unwrap_or(4.5);
+        let max_gap = s.gap.iter().copied().fold(0.0f64, f64::max);
+        let x_end = max_gap + len_l + 10.0;
+        let x_start = -len_f - 15.0;
+        TopDown {
+            len_f,
+            len_l,
+            x_start,
+            x_end,
+        }
     }
 }

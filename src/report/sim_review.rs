@@ -45,10 +45,24 @@ impl SimReviewWriter {
 
     /// Logs one pair: the human and every kept run of every policy.
     pub fn add_pair(&mut self, pair: &Pair, sim: &PairSimulation) -> Result<()> {
+        let base = format!("sim/{}", path_safe(&pair.pair_id));
+        self.log_styles(sim, &base)?;
+        self.log_frames(pair, sim, &base)?;
+        let rec = self.file.rec();
+        rec.reset_time();
+        rec.log_static(
+            format!("{base}/info"),
+            &rerun::TextDocument::from_markdown(info_markdown(pair, sim, self.score)),
+        )
+        .map_err(|e| self.file.err(e))?;
+        self.tabs.push(sim_tab(pair, &base, self.score));
+        Ok(())
+    }
+
+    /// The static styles of the human's, the leader's and every traced run's series.
+    fn log_styles(&self, sim: &PairSimulation, base: &str) -> Result<()> {
         let rec = self.file.rec();
         let e = |e: rerun::RecordingStreamError| self.file.err(e);
-        let base = format!("sim/{}", path_safe(&pair.pair_id));
-        let score = self.score.name();
         let series = |path: &str, name: &str, c: [u8; 3], w: f32| -> Result<()> {
             rec.log_static(
                 path,
@@ -58,14 +72,6 @@ impl SimReviewWriter {
                     .with_widths([w]),
             )
             .map_err(e)
-        };
-        // Names of the traced runs: `<policy>` for run 0, `<policy>_run<r>` for others.
-        let trace_name = |s: Strategy, run: usize| {
-            if run == 0 {
-                s.name().to_string()
-            } else {
-                format!("{}_run{run}", s.name())
-            }
         };
         for q in ["speed", "gap", "accel"] {
             series(&format!("{base}/{q}/human"), "human", color(None), 2.5)?;
@@ -86,6 +92,13 @@ impl SimReviewWriter {
                 series(&format!("{base}/psi/{n}"), &n, color(Some(*s)), 1.5)?;
             }
         }
+        Ok(())
+    }
+
+    /// Every simulated sample of the human, the leader and the traced runs.
+    fn log_frames(&self, pair: &Pair, sim: &PairSimulation, base: &str) -> Result<()> {
+        let rec = self.file.rec();
+        let e = |e: rerun::RecordingStreamError| self.file.err(e);
         let smp = &pair.samples;
         let [a, b] = sim.stretch;
         let t0 = smp.t_s[a];
@@ -128,67 +141,6 @@ impl SimReviewWriter {
                 }
             }
         }
-        rec.reset_time();
-        let mut info = format!(
-            "# {}\n\n- source: `{}`\n- simulated samples {}..{} of the pair ({:.1} s after a {:.1} s warm-up on the human's history)\n- switching on `{score}`: I0 = {:.4}, β = {:.4} {}\n- runs shown: {}\n\n| policy | gap RMSE [m] | safety RMSE [m] | collisions |\n|---|---|---|---|\n",
-            pair.pair_id,
-            pair.source,
-            a,
-            b,
-            sim.simulated_s(),
-            sim.warmup as f64 * sim.dt,
-            sim.i0,
-            sim.beta,
-            self.score.unit(),
-            sim.traces
-                .iter()
-                .filter(|(s, _)| *s == sim.traces[0].0)
-                .count(),
-        );
-        for (s, runs) in &sim.results {
-            let mean = |f: fn(&crate::control::simulate::Metrics) -> f64| {
-                runs.iter().map(f).sum::<f64>() / runs.len() as f64
-            };
-            info.push_str(&format!(
-                "| {} | {:.2} | {:.2} | {:.0} % |\n",
-                s.label(),
-                mean(|m| m.gap_rmse),
-                mean(|m| m.safety_rmse),
-                100.0 * mean(|m| m.collision)
-            ));
-        }
-        rec.log_static(
-            format!("{base}/info"),
-            &rerun::TextDocument::from_markdown(info),
-        )
-        .map_err(e)?;
-        let ts = |name: &str, q: &str| -> ContainerLike {
-            TimeSeriesView::new(name)
-                .with_origin(format!("/{base}/{q}").as_str())
-                .into()
-        };
-        let tab = Vertical::new([
-            Horizontal::new([
-                ts("gap [m]", "gap"),
-                ts("speed [m/s]", "speed"),
-                ts("acceleration [m/s²]", "accel"),
-            ])
-            .into(),
-            Horizontal::new([
-                ts(
-                    &format!("intensity {score} [{}]", self.score.unit()),
-                    "intensity",
-                ),
-                ts("ψ (weight of π_int)", "psi"),
-                TextDocumentView::new("pair")
-                    .with_origin(format!("/{base}/info").as_str())
-                    .into(),
-            ])
-            .into(),
-        ])
-        .with_name(pair.pair_id.clone())
-        .into();
-        self.tabs.push(tab);
         Ok(())
     }
 
@@ -210,4 +162,79 @@ impl SimReviewWriter {
                 .with_auto_views(false),
         )
     }
+}
+
+/// Names of the traced runs: `<policy>` for run 0, `<policy>_run<r>` for others.
+fn trace_name(s: Strategy, run: usize) -> String {
+    if run == 0 {
+        s.name().to_string()
+    } else {
+        format!("{}_run{run}", s.name())
+    }
+}
+
+/// The pair's info document: where the stretch is, the switching, and each policy's metrics.
+fn info_markdown(pair: &Pair, sim: &PairSimulation, score_kind: Score) -> String {
+    let score = score_kind.name();
+    let [a, b] = sim.stretch;
+    let mut info = format!(
+        "# {}\n\n- source: `{}`\n- simulated samples {}..{} of the pair ({:.1} s after a {:.1} s warm-up on the human's history)\n- switching on `{score}`: I0 = {:.4}, β = {:.4} {}\n- runs shown: {}\n\n| policy | gap RMSE [m] | safety RMSE [m] | collisions |\n|---|---|---|---|\n",
+        pair.pair_id,
+        pair.source,
+        a,
+        b,
+        sim.simulated_s(),
+        sim.warmup as f64 * sim.dt,
+        sim.i0,
+        sim.beta,
+        score_kind.unit(),
+        sim.traces
+            .iter()
+            .filter(|(s, _)| *s == sim.traces[0].0)
+            .count(),
+    );
+    for (s, runs) in &sim.results {
+        let mean = |f: fn(&crate::control::simulate::Metrics) -> f64| {
+            runs.iter().map(f).sum::<f64>() / runs.len() as f64
+        };
+        info.push_str(&format!(
+            "| {} | {:.2} | {:.2} | {:.0} % |\n",
+            s.label(),
+            mean(|m| m.gap_rmse),
+            mean(|m| m.safety_rmse),
+            100.0 * mean(|m| m.collision)
+        ));
+    }
+    info
+}
+
+/// The pair's tab of the blueprint.
+fn sim_tab(pair: &Pair, base: &str, score_kind: Score) -> ContainerLike {
+    let score = score_kind.name();
+    let ts = |name: &str, q: &str| -> ContainerLike {
+        TimeSeriesView::new(name)
+            .with_origin(format!("/{base}/{q}").as_str())
+            .into()
+    };
+    Vertical::new([
+        Horizontal::new([
+            ts("gap [m]", "gap"),
+            ts("speed [m/s]", "speed"),
+            ts("acceleration [m/s²]", "accel"),
+        ])
+        .into(),
+        Horizontal::new([
+            ts(
+                &format!("intensity {score} [{}]", score_kind.unit()),
+                "intensity",
+            ),
+            ts("ψ (weight of π_int)", "psi"),
+            TextDocumentView::new("pair")
+                .with_origin(format!("/{base}/info").as_str())
+                .into(),
+        ])
+        .into(),
+    ])
+    .with_name(pair.pair_id.clone())
+    .into()
 }

@@ -255,7 +255,15 @@ pub fn complete(
 /// The short printed summary.
 pub fn summary_text(s: &Value) -> String {
     let mut t = String::new();
-    let f = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
+    inputs_text(s, &mut t);
+    model_and_scores_text(s, &mut t);
+    subsets_text(s, &mut t);
+    tail_text(s, &mut t);
+    t
+}
+
+/// Inputs, the sources with most pairs, and what the rules removed.
+fn inputs_text(s: &Value, t: &mut String) {
     t.push_str(&format!(
         "inputs: {} ({} skipped, {} failed)\n",
         s["resolved_inputs"].as_array().map_or(0, |a| a.len()),
@@ -322,6 +330,11 @@ pub fn summary_text(s: &Value) -> String {
             }
         ));
     }
+}
+
+/// The model, the scoring speed and the score distribution.
+fn model_and_scores_text(s: &Value, t: &mut String) {
+    let f = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
     let m = &s["model"];
     t.push_str(&format!(
         "model: K = {}, D = {}, {}",
@@ -366,6 +379,11 @@ pub fn summary_text(s: &Value) -> String {
             .collect();
         t.push_str(&format!("frames with js {}\n", parts.join(", ")));
     }
+}
+
+/// The subsets with their sizes and thresholds.
+fn subsets_text(s: &Value, t: &mut String) {
+    let f = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
     let sm = &s["sampling"];
     t.push_str(&format!(
         "subsets (per {}, by {}, of {} eligible frames):\n",
@@ -393,6 +411,11 @@ pub fn summary_text(s: &Value) -> String {
             ));
         }
     }
+}
+
+/// Ground truth, stage timings and the files written.
+fn tail_text(s: &Value, t: &mut String) {
+    let f = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
     if !s["groundtruth_auc"].is_null() {
         let a = &s["groundtruth_auc"];
         t.push_str(&format!(
@@ -417,5 +440,4 @@ pub fn summary_text(s: &Value) -> String {
             t.push_str(&format!("  {}\n", x["file"].as_str().unwrap_or("")));
         }
     }
-    t
 }

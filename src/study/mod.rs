@@ -118,20 +118,8 @@ pub fn study(
     let scorer = Scorer::for_model(&model, o.js)
         .map_err(|e| Error::input(dir.join("model.json"), e.to_string()))?;
 
-    // Score the test pairs (both scores: the subsets carry both).
-    let t = Instant::now();
-    let both = Which { js: true, w2: true };
     let test_pairs: Vec<Pair> = test_idx.iter().map(|&i| pairs[i].clone()).collect();
-    let scored: Vec<PairScores> =
-        score_pairs(&scorer, &test_pairs, &o.spec, dt, both, false, &Quiet);
-    let score_s = t.elapsed().as_secs_f64();
-    // The test pairs' frames, so that `simulate` and `score` can be run on them alone.
-    let mut fw = FrameWriter::create(dir.join("frames.parquet"))?;
-    fw.write(&test_pairs)?;
-    fw.finish()?;
-    let mut sw = BatchWriter::create(dir.join("scores.parquet"), scores_schema(false))?;
-    sw.write(&scores_batch(&scored, o.spec.cond_dim(), false))?;
-    sw.finish()?;
+    let (scored, score_s) = score_test_pairs(&dir, &test_pairs, &scorer, o, dt)?;
 
     let t = Instant::now();
     let cal = policies::calibrate_test_pairs(&dir, &pairs, &test_idx, &scored, o, dt, progress)?;
@@ -217,4 +205,27 @@ pub fn study(
         ));
     }
     Ok(StudyReport { summary, text })
+}
+
+/// Scores the test pairs (both scores: the subsets carry both) and writes their frames and
+/// scores, so that `simulate` and `score` can be run on them alone; with the seconds spent
+/// scoring.
+fn score_test_pairs(
+    dir: &Path,
+    test_pairs: &[Pair],
+    scorer: &Scorer,
+    o: &StudyOptions,
+    dt: f64,
+) -> Result<(Vec<PairScores>, f64)> {
+    let t = Instant::now();
+    let both = Which { js: true, w2: true };
+    let scored: Vec<PairScores> = score_pairs(scorer, test_pairs, &o.spec, dt, both, false, &Quiet);
+    let score_s = t.elapsed().as_secs_f64();
+    let mut fw = FrameWriter::create(dir.join("frames.parquet"))?;
+    fw.write(test_pairs)?;
+    fw.finish()?;
+    let mut sw = BatchWriter::create(dir.join("scores.parquet"), scores_schema(false))?;
+    sw.write(&scores_batch(&scored, o.spec.cond_dim(), false))?;
+    sw.finish()?;
+    Ok((scored, score_s))
 }

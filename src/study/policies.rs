@@ -65,73 +65,20 @@ pub fn calibrate_test_pairs(
         std::fs::create_dir_all(&pdir).map_err(|e| Error::io(&pdir, e))?;
         let mut pol: Vec<Policy> = Vec::new();
         let mut per_pair = serde_json::Map::new();
-        for (kx, (kind, short)) in POLICY_KINDS.iter().enumerate() {
-            let spec = SubsetSpec {
-                kind: *kind,
-                pct: o.pct,
-            };
-            let sel = select(&vals, &spec, group_seed(o.seed, &p.pair_id, o.pct));
-            if sel.rows.is_empty() {
-                return Err(Error::setting(
-                    "pct",
-                    format!(
-                        "pair `{}`: {} % of its {} eligible frames is no frame; a larger percentage or a longer shortest test stretch (min_test_s) is needed",
-                        p.pair_id,
-                        fmt_pct(o.pct),
-                        elig.len()
-                    ),
-                ));
-            }
-            let mut rows = Vec::with_capacity(sel.rows.len());
-            for &j in &sel.rows {
-                let k = elig[j];
-                let i = s.sample[k];
-                subset_rows[kx].push(p, i, s.js[k], s.w2[k], sel.threshold);
-                rows.push(Row {
-                    v: p.samples.v_foll[i],
-                    dv: p.samples.dv[i],
-                    gap: p.samples.gap[i],
-                    v_next: p.samples.v_foll[i + 1],
-                });
-            }
-            let sampling = sel.threshold.map(|th| Sampling {
-                score: Some(o.score.name().to_string()),
-                threshold: th,
-                groups: 1,
-            });
-            let nuts = NutsOptions {
-                seed: group_seed(o.seed, &p.pair_id, kx as f64),
-                ..o.nuts.clone()
-            };
-            let cal = calibrate(&rows, &o.prior, &nuts)?;
-            for w in cal.warnings() {
-                warnings.push(format!("{} π_{short}: {w}", p.pair_id));
-            }
-            let source = format!("study: {} of pair {}", spec.stem(), p.pair_id);
-            let json = cal.to_json(&o.prior, &nuts, &source, rows.len(), sampling.as_ref());
-            let path = pdir.join(format!("{short}.json"));
-            let (file, mut h) = AtomicFile::create(&path)?;
-            serde_json::to_writer_pretty(&mut h, &json).map_err(|e| Error::output(&path, e))?;
-            drop(h);
-            file.commit()?;
-            per_pair.insert(
-                short.to_string(),
-                serde_json::json!({
-                    "rows": rows.len(),
-                    "threshold": sel.threshold,
-                    "median": NAMES.iter().zip(&cal.diagnostics)
-                        .map(|(n, d)| (n.to_string(), serde_json::json!(d.q50)))
-                        .collect::<serde_json::Map<_, _>>(),
-                    "max_rhat": cal.diagnostics.iter().map(|d| d.rhat).fold(f64::NEG_INFINITY, f64::max),
-                    "min_ess_bulk": cal.diagnostics.iter().map(|d| d.ess_bulk).fold(f64::INFINITY, f64::min),
-                    "divergences": cal.divergences,
-                }),
-            );
-            // Simulate what the policy file holds, so that `cf-scan simulate --policy-dir`
-            // on the study's files reproduces its table exactly.
-            let mut read = Policy::read(&path)?;
-            read.source = source;
-            pol.push(read);
+        for (kx, (_, short)) in POLICY_KINDS.iter().enumerate() {
+            let (policy, summary) = calibrate_one(
+                p,
+                s,
+                &elig,
+                &vals,
+                kx,
+                &pdir,
+                o,
+                &mut subset_rows[kx],
+                &mut warnings,
+            )?;
+            per_pair.insert(short.to_string(), summary);
+            pol.push(policy);
             progress.inc(1);
         }
         cal_summary.push(serde_json::json!({"pair_id": p.pair_id, "policies": per_pair}));
@@ -194,4 +141,85 @@ pub fn simulate_test_pairs(
     }
     progress.finish();
     Ok((sims, steps))
+}
+
+/// Selects the subset of policy `kx` (of [`POLICY_KINDS`]) from the eligible frames `elig` of
+/// test pair `p` (their sampling scores `vals`), adds it to `subset_rows`, calibrates the policy
+/// on it, writes it into `pdir` and returns it as its file holds it, with its summary.
+#[allow(clippy::too_many_arguments)]
+fn calibrate_one(
+    p: &Pair,
+    s: &PairScores,
+    elig: &[usize],
+    vals: &[f64],
+    kx: usize,
+    pdir: &Path,
+    o: &StudyOptions,
+    subset_rows: &mut SubsetRows,
+    warnings: &mut Vec<String>,
+) -> Result<(Policy, serde_json::Value)> {
+    let (kind, short) = &POLICY_KINDS[kx];
+    let spec = SubsetSpec {
+        kind: *kind,
+        pct: o.pct,
+    };
+    let sel = select(vals, &spec, group_seed(o.seed, &p.pair_id, o.pct));
+    if sel.rows.is_empty() {
+        return Err(Error::setting(
+            "pct",
+            format!(
+                "pair `{}`: {} % of its {} eligible frames is no frame; a larger percentage or a longer shortest test stretch (min_test_s) is needed",
+                p.pair_id,
+                fmt_pct(o.pct),
+                elig.len()
+            ),
+        ));
+    }
+    let mut rows = Vec::with_capacity(sel.rows.len());
+    for &j in &sel.rows {
+        let k = elig[j];
+        let i = s.sample[k];
+        subset_rows.push(p, i, s.js[k], s.w2[k], sel.threshold);
+        rows.push(Row {
+            v: p.samples.v_foll[i],
+            dv: p.samples.dv[i],
+            gap: p.samples.gap[i],
+            v_next: p.samples.v_foll[i + 1],
+        });
+    }
+    let sampling = sel.threshold.map(|th| Sampling {
+        score: Some(o.score.name().to_string()),
+        threshold: th,
+        groups: 1,
+    });
+    let nuts = NutsOptions {
+        seed: group_seed(o.seed, &p.pair_id, kx as f64),
+        ..o.nuts.clone()
+    };
+    let cal = calibrate(&rows, &o.prior, &nuts)?;
+    for w in cal.warnings() {
+        warnings.push(format!("{} π_{short}: {w}", p.pair_id));
+    }
+    let source = format!("study: {} of pair {}", spec.stem(), p.pair_id);
+    let json = cal.to_json(&o.prior, &nuts, &source, rows.len(), sampling.as_ref());
+    let path = pdir.join(format!("{short}.json"));
+    let (file, mut h) = AtomicFile::create(&path)?;
+    serde_json::to_writer_pretty(&mut h, &json).map_err(|e| Error::output(&path, e))?;
+    drop(h);
+    file.commit()?;
+    let summary = serde_json::json!({
+        "rows": rows.len(),
+        "threshold": sel.threshold,
+        "median": NAMES.iter().zip(&cal.diagnostics)
+            .map(|(n, d)| (n.to_string(), serde_json::json!(d.q50)))
+            .collect::<serde_json::Map<_, _>>(),
+        "max_rhat": cal.diagnostics.iter().map(|d| d.rhat).fold(f64::NEG_INFINITY, f64::max),
+        "min_ess_bulk": cal.diagnostics.iter().map(|d| d.ess_bulk).fold(f64::INFINITY, f64::min),
+        "divergences": cal.divergences,
+    });
+    // Simulate what the policy file holds, so that `cf-scan simulate --policy-dir`
+    // on the study's files reproduces its table exactly.
+    let mut read = Policy::read(&path)?;
+    read.source = source;
+    Ok((read, summary))
 }

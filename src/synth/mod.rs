@@ -429,23 +429,58 @@ fn recording(out_dir: &Path, r: usize, opts: &SynthOptions) -> Result<SynthRecor
     w.flush().map_err(io)?;
     drop(w);
 
-    // Tracks meta.
     let meta_path = out_dir.join(format!("{number}_tracksMeta.csv"));
-    let (meta_file, handle) = AtomicFile::create(&meta_path)?;
+    let (meta_file, totals) = write_tracks_meta(&meta_path, &meta)?;
+    let rec_path = out_dir.join(format!("{number}_recordingMeta.csv"));
+    let rec_file = write_recording_meta(&rec_path, r, opts, frames, meta.len(), &totals)?;
+    let gt_path = out_dir.join(format!("{number}_groundtruth.parquet"));
+    write_groundtruth(&gt_path, r, truth)?;
+    tracks_file.commit()?;
+    meta_file.commit()?;
+    rec_file.commit()?;
+    Ok(SynthRecording {
+        number,
+        tracks: tracks_path,
+        vehicles: meta.len(),
+        rows,
+        mode_frames: mode_counts
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect(),
+    })
+}
+
+/// Vehicle counts and totals over a recording's tracks meta, for its recording meta.
+#[derive(Debug, Default)]
+struct Totals {
+    cars: usize,
+    trucks: usize,
+    /// Distance driven by all vehicles, m.
+    dist_total: f64,
+    /// Time driven by all vehicles, s.
+    time_total: f64,
+}
+
+/// Writes `NN_tracksMeta.csv` (returned uncommitted: a recording's files commit together).
+fn write_tracks_meta(
+    meta_path: &Path,
+    meta: &BTreeMap<i64, MetaAcc>,
+) -> Result<(AtomicFile, Totals)> {
+    let (meta_file, handle) = AtomicFile::create(meta_path)?;
     let mut mw = BufWriter::new(handle);
-    let io2 = |e| Error::io(&meta_path, e);
+    let io2 = |e| Error::io(meta_path, e);
     writeln!(mw, "{}", TRACKS_META_COLUMNS.join(",")).map_err(io2)?;
-    let (mut cars, mut trucks, mut dist_total, mut time_total) = (0, 0, 0.0, 0.0);
+    let mut t = Totals::default();
     let neg = |v: f64| if v.is_finite() { f2(v) } else { "-1.00".into() };
     for m in meta.values() {
         let n = m.last - m.first + 1;
         let dist = (m.x_last - m.x_first).abs();
-        dist_total += dist;
-        time_total += n as f64 / FRAME_RATE;
+        t.dist_total += dist;
+        t.time_total += n as f64 / FRAME_RATE;
         if m.truck {
-            trucks += 1;
+            t.trucks += 1;
         } else {
-            cars += 1;
+            t.cars += 1;
         }
         writeln!(
             mw,
@@ -471,11 +506,21 @@ fn recording(out_dir: &Path, r: usize, opts: &SynthOptions) -> Result<SynthRecor
     mw.flush().map_err(io2)?;
     drop(mw);
 
-    // Recording meta.
-    let rec_path = out_dir.join(format!("{number}_recordingMeta.csv"));
-    let (rec_file, handle) = AtomicFile::create(&rec_path)?;
+    Ok((meta_file, t))
+}
+
+/// Writes `NN_recordingMeta.csv` (returned uncommitted).
+fn write_recording_meta(
+    rec_path: &Path,
+    r: usize,
+    opts: &SynthOptions,
+    frames: i64,
+    vehicles: usize,
+    t: &Totals,
+) -> Result<AtomicFile> {
+    let (rec_file, handle) = AtomicFile::create(rec_path)?;
     let mut rw = BufWriter::new(handle);
-    let io3 = |e| Error::io(&rec_path, e);
+    let io3 = |e| Error::io(rec_path, e);
     let marks = |y0: f64| {
         (0..=opts.lanes)
             .map(|i| format!("{:.2}", y0 + i as f64 * LANE_W))
@@ -485,11 +530,13 @@ fn recording(out_dir: &Path, r: usize, opts: &SynthOptions) -> Result<SynthRecor
     writeln!(rw, "{}", RECORDING_META_COLUMNS.join(",")).map_err(io3)?;
     writeln!(
         rw,
-        "{r},25,7,-1.00,12.2026,Tue,08:00,{},{},{},{},{cars},{trucks},{},{}",
+        "{r},25,7,-1.00,12.2026,Tue,08:00,{},{},{},{},{},{},{},{}",
         sci(frames as f64 / FRAME_RATE),
-        f2(dist_total),
-        f2(time_total),
-        meta.len(),
+        f2(t.dist_total),
+        f2(t.time_total),
+        vehicles,
+        t.cars,
+        t.trucks,
         marks(UPPER_Y0),
         marks(LOWER_Y0)
     )
@@ -497,8 +544,11 @@ fn recording(out_dir: &Path, r: usize, opts: &SynthOptions) -> Result<SynthRecor
     rw.flush().map_err(io3)?;
     drop(rw);
 
-    // Ground truth.
-    let gt_path = out_dir.join(format!("{number}_groundtruth.parquet"));
+    Ok(rec_file)
+}
+
+/// Writes `NN_groundtruth.parquet`.
+fn write_groundtruth(gt_path: &Path, r: usize, truth: Truth) -> Result<()> {
     let n = truth.id.len();
     let batch = RecordBatch::try_new(
         groundtruth_schema(),
@@ -514,21 +564,9 @@ fn recording(out_dir: &Path, r: usize, opts: &SynthOptions) -> Result<SynthRecor
             Arc::new(Int64Array::from(truth.lane)),
         ],
     )
-    .map_err(|e| Error::output(&gt_path, e))?;
-    let mut gw = BatchWriter::create(&gt_path, groundtruth_schema())?;
+    .map_err(|e| Error::output(gt_path, e))?;
+    let mut gw = BatchWriter::create(gt_path, groundtruth_schema())?;
     gw.write(&batch)?;
     gw.finish()?;
-    tracks_file.commit()?;
-    meta_file.commit()?;
-    rec_file.commit()?;
-    Ok(SynthRecording {
-        number,
-        tracks: tracks_path,
-        vehicles: meta.len(),
-        rows,
-        mode_frames: mode_counts
-            .into_iter()
-            .map(|(k, v)| (k.to_string(), v))
-            .collect(),
-    })
+    Ok(())
 }

@@ -10,7 +10,7 @@ pub mod writer;
 
 use builder::{Ahead, Builder, Ego, Event};
 pub use decode::FieldMap;
-use decode::{Decoder, decode, decoder_for};
+use decode::{Decoder, Msg, decode, decoder_for};
 pub use schema::{EGO_JSON_SCHEMA, OBJECTS_JSON_SCHEMA, PACKAGE, file_descriptor_set};
 
 use std::path::Path;
@@ -110,16 +110,12 @@ pub fn read_fleet(
         let stamp = msg.i64(stamp_field).filter(|s| *s != 0);
         let t = stamp.map_or(m.log_time as f64 * 1e-9, |s| s as f64 * 1e-9);
         if is_ego {
-            let (Some(v), Some(a)) = (msg.f64(n(e, "speed")), msg.f64(n(e, "accel"))) else {
-                note_bad(
-                    format!(
-                        "ego state without `{}` or `{}`",
-                        n(e, "speed"),
-                        n(e, "accel")
-                    ),
-                    m.log_time,
-                );
-                return Ok(());
+            let ego = match ego_state(&msg, e, t) {
+                Ok(x) => x,
+                Err(why) => {
+                    note_bad(why, m.log_time);
+                    return Ok(());
+                }
             };
             if vehicle.is_none() {
                 vehicle = msg.string(n(e, "vehicle_id")).filter(|s| !s.is_empty());
@@ -127,78 +123,18 @@ pub fn read_fleet(
                     b.name = v.clone();
                 }
             }
-            b.push(
-                Event::Ego(Ego {
-                    t,
-                    v,
-                    a,
-                    lane: msg.i64(n(e, "lane_id")).unwrap_or(0),
-                    len: msg.f64(n(e, "length")).unwrap_or(f64::NAN),
-                }),
-                &mut summary,
-            );
+            b.push(Event::Ego(ego), &mut summary);
         } else {
-            let Some(objs) = msg.list(n(l, "objects")) else {
-                // An empty repeated field is absent in JSON written by some tools.
-                b.push(Event::List(t, Vec::new()), &mut summary);
-                return Ok(());
-            };
-            let mut ahead = Vec::new();
-            for o in objs {
-                let (Some(track), Some(gap)) = (o.i64(n(ob, "track_id")), o.f64(n(ob, "gap")))
-                else {
-                    note_bad(
-                        format!(
-                            "object without `{}` or `{}`",
-                            n(ob, "track_id"),
-                            n(ob, "gap")
-                        ),
-                        m.log_time,
-                    );
-                    continue;
-                };
-                if gap <= 0.0 {
-                    continue;
-                }
-                ahead.push(Ahead {
-                    track,
-                    lane: o.i64(n(ob, "lane_id")).unwrap_or(0),
-                    in_lane: o.bool(n(ob, "in_ego_lane")).unwrap_or(false),
-                    gap,
-                    v: o.f64(n(ob, "speed")).unwrap_or(f64::NAN),
-                    a: o.f64(n(ob, "accel")).unwrap_or(f64::NAN),
-                    len: o.f64(n(ob, "length")).unwrap_or(f64::NAN),
-                });
+            let (ahead, bad_objects) = objects_ahead(&msg, l, ob);
+            for why in bad_objects {
+                note_bad(why, m.log_time);
             }
             b.push(Event::List(t, ahead), &mut summary);
         }
         Ok(())
     })?;
     let (ego_messages, object_messages) = (b.ego_messages, b.object_messages);
-    let has_ego = info.channels.values().any(|c| c.topic == opts.ego_topic);
-    let has_obj = info
-        .channels
-        .values()
-        .any(|c| c.topic == opts.objects_topic);
-    if !has_ego || !has_obj {
-        return Err(Error::input(
-            path,
-            format!(
-                "no car-following topics: needs `{}` and `{}`, the file has {}",
-                opts.ego_topic,
-                opts.objects_topic,
-                if info.channels.is_empty() {
-                    "no channels".to_string()
-                } else {
-                    info.channels
-                        .values()
-                        .map(|c| format!("`{}`", c.topic))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                }
-            ),
-        ));
-    }
+    check_topics(path, &info, opts)?;
     if ego_messages == 0 && bad.0 > 0 {
         return Err(Error::input(
             path,
@@ -231,6 +167,87 @@ pub fn read_fleet(
         ego_messages,
         object_messages,
     })
+}
+
+type Fields = std::collections::BTreeMap<String, String>;
+
+/// An ego-state message (fields named by `e`) at time `t` (s), or why it is not usable.
+fn ego_state(msg: &Msg, e: &Fields, t: f64) -> std::result::Result<Ego, String> {
+    let n = FieldMap::name;
+    let (Some(v), Some(a)) = (msg.f64(n(e, "speed")), msg.f64(n(e, "accel"))) else {
+        return Err(format!(
+            "ego state without `{}` or `{}`",
+            n(e, "speed"),
+            n(e, "accel")
+        ));
+    };
+    Ok(Ego {
+        t,
+        v,
+        a,
+        lane: msg.i64(n(e, "lane_id")).unwrap_or(0),
+        len: msg.f64(n(e, "length")).unwrap_or(f64::NAN),
+    })
+}
+
+/// The objects ahead (gap > 0) of an object-list message (fields named by `l` and `ob`), and
+/// why each unusable object is not usable. An empty repeated field is absent in JSON written by
+/// some tools: no objects.
+fn objects_ahead(msg: &Msg, l: &Fields, ob: &Fields) -> (Vec<Ahead>, Vec<String>) {
+    let n = FieldMap::name;
+    let (mut ahead, mut bad) = (Vec::new(), Vec::new());
+    for o in msg.list(n(l, "objects")).unwrap_or_default() {
+        let (Some(track), Some(gap)) = (o.i64(n(ob, "track_id")), o.f64(n(ob, "gap"))) else {
+            bad.push(format!(
+                "object without `{}` or `{}`",
+                n(ob, "track_id"),
+                n(ob, "gap")
+            ));
+            continue;
+        };
+        if gap <= 0.0 {
+            continue;
+        }
+        ahead.push(Ahead {
+            track,
+            lane: o.i64(n(ob, "lane_id")).unwrap_or(0),
+            in_lane: o.bool(n(ob, "in_ego_lane")).unwrap_or(false),
+            gap,
+            v: o.f64(n(ob, "speed")).unwrap_or(f64::NAN),
+            a: o.f64(n(ob, "accel")).unwrap_or(f64::NAN),
+            len: o.f64(n(ob, "length")).unwrap_or(f64::NAN),
+        });
+    }
+    (ahead, bad)
+}
+
+/// An error unless the log has both car-following topics.
+fn check_topics(path: &Path, info: &FileInfo, opts: &FleetOptions) -> Result<()> {
+    let has_ego = info.channels.values().any(|c| c.topic == opts.ego_topic);
+    let has_obj = info
+        .channels
+        .values()
+        .any(|c| c.topic == opts.objects_topic);
+    if !has_ego || !has_obj {
+        return Err(Error::input(
+            path,
+            format!(
+                "no car-following topics: needs `{}` and `{}`, the file has {}",
+                opts.ego_topic,
+                opts.objects_topic,
+                if info.channels.is_empty() {
+                    "no channels".to_string()
+                } else {
+                    info.channels
+                        .values()
+                        .map(|c| format!("`{}`", c.topic))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                }
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// The number a vehicle name ends with (`highd-26-94` → 94), if any.
