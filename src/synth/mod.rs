@@ -7,9 +7,9 @@
 //! which mode the driver model was in, and its own speed, acceleration, leader and gap.
 
 pub mod sim;
+mod tracks;
 
-use std::collections::{BTreeMap, HashMap};
-use std::fmt::Write as _;
+use std::collections::BTreeMap;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -21,6 +21,7 @@ use crate::ingest::highd::{RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_C
 use crate::io::{AtomicFile, BatchWriter};
 use crate::{Error, Result};
 use sim::{Carriageway, DT, Geometry, Scenario};
+use tracks::Tracker;
 
 /// Options of the generator.
 #[derive(Debug, Clone, PartialEq)]
@@ -200,232 +201,27 @@ fn recording(out_dir: &Path, r: usize, opts: &SynthOptions) -> Result<SynthRecor
     let io = |e| Error::io(&tracks_path, e);
     writeln!(w, "{}", TRACKS_COLUMNS.join(",")).map_err(io)?;
 
-    let mut ids: HashMap<(i64, usize), i64> = HashMap::new();
-    let mut next_id = 1i64;
-    let mut meta: BTreeMap<i64, MetaAcc> = BTreeMap::new();
-    let mut pending: BTreeMap<i64, String> = BTreeMap::new();
-    let mut finished: std::collections::BTreeSet<i64> = Default::default();
-    let mut flushed = 1i64;
-    let mut rows = 0usize;
-    let mut truth = Truth::default();
-    let mut mode_counts: BTreeMap<&'static str, usize> = BTreeMap::new();
-
+    let mut tracker = Tracker::new();
     for k in 0..frames {
         let t = k as f64 * DT;
         let frame = k + 1;
         let mut visible_now: Vec<i64> = Vec::new();
         for (dir, road) in &mut roads {
             road.step(t);
-            let dir = *dir;
-            let geo = road.geo;
-            // Visible: the whole vehicle inside the recorded section.
-            let vis: Vec<usize> = (0..road.vehicles.len())
-                .filter(|&i| {
-                    let v = &road.vehicles[i];
-                    v.s - v.length >= geo.section_start
-                        && v.s <= geo.section_start + geo.section_len
-                })
-                .collect();
-            for &i in &vis {
-                let key = road.vehicles[i].key;
-                ids.entry((dir, key)).or_insert_with(|| {
-                    let id = next_id;
-                    next_id += 1;
-                    id
-                });
-            }
-            // Recorded lane from the lateral position, as the drone sees it.
-            let lane_of = |lat: f64| -> i64 {
-                let idx = (lat + 0.5).floor().clamp(0.0, (geo.lanes - 1) as f64) as i64;
-                if dir == 1 {
-                    2 + idx
-                } else {
-                    (geo.lanes as i64 + 4) - idx + 1
-                }
-            };
-            let mut by_lane: BTreeMap<i64, Vec<usize>> = BTreeMap::new();
-            for &i in &vis {
-                by_lane
-                    .entry(lane_of(road.vehicles[i].lat))
-                    .or_default()
-                    .push(i);
-            }
-            for l in by_lane.values_mut() {
-                l.sort_by(|&a, &b| road.vehicles[a].s.total_cmp(&road.vehicles[b].s));
-            }
-            let id_of = |i: usize| ids[&(dir, road.vehicles[i].key)];
-            let index_of: HashMap<usize, usize> = road
-                .vehicles
-                .iter()
-                .enumerate()
-                .map(|(i, v)| (v.key, i))
-                .collect();
-            // Lane to the driver's left: towards the median.
-            let left_lane = |l: i64| if dir == 1 { l + 1 } else { l - 1 };
-            let right_lane = |l: i64| if dir == 1 { l - 1 } else { l + 1 };
-            let neighbours = |lane: i64, me: usize| -> (i64, i64, i64) {
-                let Some(list) = by_lane.get(&lane) else {
-                    return (0, 0, 0);
-                };
-                let m = &road.vehicles[me];
-                let (front, rear) = (m.s, m.s - m.length);
-                let mut pre = (f64::INFINITY, 0);
-                let mut fol = (f64::NEG_INFINITY, 0);
-                let mut along = 0;
-                for &j in list {
-                    let o = &road.vehicles[j];
-                    let (of, or) = (o.s, o.s - o.length);
-                    if or >= front {
-                        if or < pre.0 {
-                            pre = (or, id_of(j));
-                        }
-                    } else if of <= rear {
-                        if of > fol.0 {
-                            fol = (of, id_of(j));
-                        }
-                    } else if along == 0 {
-                        along = id_of(j);
-                    }
-                }
-                (pre.1, along, fol.1)
-            };
-            for (&lane, list) in &by_lane {
-                for (pos, &i) in list.iter().enumerate() {
-                    let v = &road.vehicles[i];
-                    let id = id_of(i);
-                    visible_now.push(id);
-                    let lead = list.get(pos + 1).copied();
-                    let follow = pos.checked_sub(1).map(|p| list[p]);
-                    let sign = if dir == 1 { -1.0 } else { 1.0 };
-                    let x = if dir == 1 {
-                        geo.section_len - (v.s - geo.section_start)
-                    } else {
-                        v.s - v.length - geo.section_start
-                    };
-                    let y_center = if dir == 1 {
-                        UPPER_Y0 + (v.lat + 0.5) * LANE_W
-                    } else {
-                        LOWER_Y0 + geo.lanes as f64 * LANE_W - (v.lat + 0.5) * LANE_W
-                    };
-                    let y = y_center - v.width / 2.0;
-                    let (dhw, thw, ttc, pxv, pid) = match lead {
-                        Some(j) => {
-                            let l = &road.vehicles[j];
-                            let dhw = l.s - v.s;
-                            let gap = l.s - l.length - v.s;
-                            let thw = if v.v > 0.0 { dhw / v.v } else { 0.0 };
-                            let ttc = if v.v > l.v { gap / (v.v - l.v) } else { 0.0 };
-                            (dhw, thw, ttc, sign * l.v, id_of(j))
-                        }
-                        None => (0.0, 0.0, 0.0, 0.0, 0),
-                    };
-                    let (lp, la, lf) = neighbours(left_lane(lane), i);
-                    let (rp, ra, rf) = neighbours(right_lane(lane), i);
-                    let m = meta.entry(id).or_insert_with(|| MetaAcc {
-                        id,
-                        length: v.length,
-                        width: v.width,
-                        truck: v.truck,
-                        direction: dir,
-                        first: frame,
-                        last: frame,
-                        x_first: x,
-                        x_last: x,
-                        v_min: f64::INFINITY,
-                        v_max: f64::NEG_INFINITY,
-                        v_sum: 0.0,
-                        dhw_min: f64::INFINITY,
-                        thw_min: f64::INFINITY,
-                        ttc_min: f64::INFINITY,
-                        lane_last: lane,
-                        lane_changes: 0,
-                        prev_y: y,
-                        prev_vy: 0.0,
-                    });
-                    let vy = if m.first == frame {
-                        0.0
-                    } else {
-                        (y - m.prev_y) / DT
-                    };
-                    let ay = if m.first == frame {
-                        0.0
-                    } else {
-                        (vy - m.prev_vy) / DT
-                    };
-                    m.prev_y = y;
-                    m.prev_vy = vy;
-                    m.last = frame;
-                    m.x_last = x;
-                    m.v_min = m.v_min.min(v.v);
-                    m.v_max = m.v_max.max(v.v);
-                    m.v_sum += v.v;
-                    if pid != 0 {
-                        m.dhw_min = m.dhw_min.min(dhw);
-                        if thw > 0.0 {
-                            m.thw_min = m.thw_min.min(thw);
-                        }
-                        if ttc > 0.0 {
-                            m.ttc_min = m.ttc_min.min(ttc);
-                        }
-                    }
-                    if lane != m.lane_last {
-                        m.lane_changes += 1;
-                        m.lane_last = lane;
-                    }
-                    let fid = follow.map_or(0, id_of);
-                    let line = pending.entry(id).or_default();
-                    let _ = writeln!(
-                        line,
-                        "{frame},{id},{},{},{:.2},{:.2},{},{},{},{},{},{},{},{},{},{},{pid},{fid},{lp},{la},{lf},{rp},{ra},{rf},{lane}",
-                        f2(x),
-                        f2(y),
-                        v.length,
-                        v.width,
-                        f2(sign * v.v),
-                        f2(-sign * vy),
-                        f2(sign * v.a),
-                        f2(-sign * ay),
-                        f2(geo.section_start + geo.section_len - v.s),
-                        f2(v.s - v.length - geo.section_start),
-                        f2(dhw),
-                        f2(thw),
-                        f2(ttc),
-                        f2(pxv),
-                    );
-                    rows += 1;
-                    // The generator's own leader (visible or not) and the gap to it now.
-                    let leader = v.leader.and_then(|(key, _)| {
-                        let l = &road.vehicles[*index_of.get(&key)?];
-                        ids.get(&(dir, key)).map(|&lid| (lid, l.s - l.length - v.s))
-                    });
-                    truth.id.push(id);
-                    truth.frame.push(frame);
-                    truth.mode.push(v.mode.name());
-                    truth.leader.push(leader.map(|l| l.0));
-                    truth.gap.push(leader.map(|l| l.1));
-                    truth.v.push(v.v);
-                    truth.a.push(v.a);
-                    truth.lane.push(lane);
-                    *mode_counts.entry(v.mode.name()).or_default() += 1;
-                }
-            }
+            tracker.record_road(*dir, road, frame, &mut visible_now);
         }
-        // Vehicles that were visible and are not any more have complete tracks.
-        for (&id, m) in &meta {
-            if m.last == frame - 1 && !finished.contains(&id) && !visible_now.contains(&id) {
-                finished.insert(id);
-            }
-        }
-        while finished.contains(&flushed) {
-            if let Some(text) = pending.remove(&flushed) {
-                w.write_all(text.as_bytes()).map_err(io)?;
-            }
-            flushed += 1;
-        }
+        tracker
+            .flush_finished(frame, &visible_now, &mut w)
+            .map_err(io)?;
     }
-    for (_, text) in std::mem::take(&mut pending) {
-        w.write_all(text.as_bytes()).map_err(io)?;
-    }
+    tracker.flush_all(&mut w).map_err(io)?;
+    let Tracker {
+        meta,
+        rows,
+        truth,
+        mode_counts,
+        ..
+    } = tracker;
     w.flush().map_err(io)?;
     drop(w);
 

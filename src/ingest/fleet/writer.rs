@@ -10,8 +10,8 @@ use prost::Message as _;
 use prost_reflect::{DescriptorPool, DynamicMessage, MessageDescriptor, Value};
 
 use super::{EGO_JSON_SCHEMA, OBJECTS_JSON_SCHEMA, file_descriptor_set};
-use crate::ingest::highd::Recording;
 use crate::ingest::highd::extract::{direction_median, flipped};
+use crate::ingest::highd::{Recording, Tracks};
 use crate::io::AtomicFile;
 use crate::{Error, Result};
 
@@ -111,126 +111,24 @@ pub fn convert_recording(rec: &Recording, dir: &Path, layout: LogLayout) -> Resu
             opts = opts.chunk_size(Some(layout.chunk_size));
         }
         let mut w = opts.create(BufWriter::new(handle)).map_err(e)?;
-        let (enc, ego_ch, obj_ch) = match layout.encoding {
-            Encoding::Protobuf => {
-                let s1 = w
-                    .add_schema("cf_scan.fleet.EgoState", "protobuf", &fds)
-                    .map_err(e)?;
-                let s2 = w
-                    .add_schema("cf_scan.fleet.ObjectList", "protobuf", &fds)
-                    .map_err(e)?;
-                let c1 = w
-                    .add_channel(s1, "/ego/state", "protobuf", &BTreeMap::new())
-                    .map_err(e)?;
-                let c2 = w
-                    .add_channel(s2, "/perception/objects", "protobuf", &BTreeMap::new())
-                    .map_err(e)?;
-                (Encoding::Protobuf, c1, c2)
-            }
-            Encoding::Json => {
-                let s1 = w
-                    .add_schema(
-                        "cf_scan.fleet.EgoState",
-                        "jsonschema",
-                        EGO_JSON_SCHEMA.as_bytes(),
-                    )
-                    .map_err(e)?;
-                let s2 = w
-                    .add_schema(
-                        "cf_scan.fleet.ObjectList",
-                        "jsonschema",
-                        OBJECTS_JSON_SCHEMA.as_bytes(),
-                    )
-                    .map_err(e)?;
-                let c1 = w
-                    .add_channel(s1, "/ego/state", "json", &BTreeMap::new())
-                    .map_err(e)?;
-                let c2 = w
-                    .add_channel(s2, "/perception/objects", "json", &BTreeMap::new())
-                    .map_err(e)?;
-                (Encoding::Json, c1, c2)
-            }
-        };
+        let (ego_ch, obj_ch) = add_channels(&mut w, layout.encoding, &fds).map_err(e)?;
+        let enc = layout.encoding;
         let mut seq = 0u32;
         for i in rows {
             let frame = t.frame[i];
             let stamp = (frame as f64 * ns_per_frame).round() as i64;
             let (x, v, a) = flipped(t, i, sign);
             let len = t.width[i];
-            let mut objs = Vec::new();
-            for (other, ahead) in [(t.preceding_id[i], true), (t.following_id[i], false)] {
-                if other <= 0 {
-                    continue;
-                }
-                let Some(j) = t.row_at(other, frame) else {
-                    continue;
-                };
-                let (xo, vo, ao) = flipped(t, j, signs.get(&other).copied().unwrap_or(0));
-                // Net gaps: positive ahead, negative behind.
-                let gap = if ahead {
-                    xo - x - len
-                } else {
-                    -(x - xo - t.width[j])
-                };
-                objs.push(Obj {
-                    track: other,
-                    class: class.get(&other).cloned().unwrap_or_default(),
-                    lane: t.lane_id[j],
-                    in_lane: ahead,
-                    gap,
-                    v: vo,
-                    a: ao,
-                    len: t.width[j],
-                });
-            }
-            let (ego_data, obj_data) = match enc {
-                Encoding::Protobuf => {
-                    let mut m = DynamicMessage::new(protos.ego.clone());
-                    m.set_field_by_name("stamp_ns", Value::I64(stamp));
-                    m.set_field_by_name("vehicle_id", Value::String(name.clone()));
-                    m.set_field_by_name("speed", Value::F64(v));
-                    m.set_field_by_name("accel", Value::F64(a));
-                    m.set_field_by_name("lane_id", Value::I64(t.lane_id[i]));
-                    m.set_field_by_name("length", Value::F64(len));
-                    let mut l = DynamicMessage::new(protos.list.clone());
-                    l.set_field_by_name("stamp_ns", Value::I64(stamp));
-                    let list: Vec<Value> = objs
-                        .iter()
-                        .map(|o| {
-                            let mut m = DynamicMessage::new(protos.obj.clone());
-                            m.set_field_by_name("track_id", Value::I64(o.track));
-                            m.set_field_by_name("class", Value::String(o.class.clone()));
-                            m.set_field_by_name("lane_id", Value::I64(o.lane));
-                            m.set_field_by_name("in_ego_lane", Value::Bool(o.in_lane));
-                            m.set_field_by_name("gap", Value::F64(o.gap));
-                            m.set_field_by_name("speed", Value::F64(o.v));
-                            m.set_field_by_name("accel", Value::F64(o.a));
-                            m.set_field_by_name("length", Value::F64(o.len));
-                            Value::Message(m)
-                        })
-                        .collect();
-                    l.set_field_by_name("objects", Value::List(list));
-                    (m.encode_to_vec(), l.encode_to_vec())
-                }
-                Encoding::Json => {
-                    let ego = serde_json::json!({
-                        "stamp_ns": stamp, "vehicle_id": name, "speed": v, "accel": a,
-                        "lane_id": t.lane_id[i], "length": len,
-                    });
-                    let list = serde_json::json!({
-                        "stamp_ns": stamp,
-                        "objects": objs.iter().map(|o| serde_json::json!({
-                            "track_id": o.track, "class": o.class, "lane_id": o.lane,
-                            "in_ego_lane": o.in_lane, "gap": o.gap, "speed": o.v,
-                            "accel": o.a, "length": o.len,
-                        })).collect::<Vec<_>>(),
-                    });
-                    (
-                        serde_json::to_vec(&ego).expect("JSON"),
-                        serde_json::to_vec(&list).expect("JSON"),
-                    )
-                }
+            let objs = objects_around(t, i, (x, len), &signs, &class);
+            let ego = EgoFields {
+                stamp,
+                name: &name,
+                v,
+                a,
+                lane: t.lane_id[i],
+                len,
             };
+            let (ego_data, obj_data) = encode(enc, &protos, &ego, &objs);
             for (ch, data) in [(ego_ch, ego_data), (obj_ch, obj_data)] {
                 w.write_to_known_channel(
                     &mcap::records::MessageHeader {
@@ -251,4 +149,146 @@ pub fn convert_recording(rec: &Recording, dir: &Path, layout: LogLayout) -> Resu
         written.push(path);
     }
     Ok(written)
+}
+
+/// Adds the two schemas and channels of `encoding`; returns the ego and object channel ids.
+fn add_channels(
+    w: &mut mcap::Writer<BufWriter<std::fs::File>>,
+    encoding: Encoding,
+    fds: &[u8],
+) -> std::result::Result<(u16, u16), mcap::McapError> {
+    let (_, ego_ch, obj_ch) = match encoding {
+        Encoding::Protobuf => {
+            let s1 = w.add_schema("cf_scan.fleet.EgoState", "protobuf", fds)?;
+            let s2 = w.add_schema("cf_scan.fleet.ObjectList", "protobuf", fds)?;
+            let c1 = w.add_channel(s1, "/ego/state", "protobuf", &BTreeMap::new())?;
+            let c2 = w.add_channel(s2, "/perception/objects", "protobuf", &BTreeMap::new())?;
+            (Encoding::Protobuf, c1, c2)
+        }
+        Encoding::Json => {
+            let s1 = w.add_schema(
+                "cf_scan.fleet.EgoState",
+                "jsonschema",
+                EGO_JSON_SCHEMA.as_bytes(),
+            )?;
+            let s2 = w.add_schema(
+                "cf_scan.fleet.ObjectList",
+                "jsonschema",
+                OBJECTS_JSON_SCHEMA.as_bytes(),
+            )?;
+            let c1 = w.add_channel(s1, "/ego/state", "json", &BTreeMap::new())?;
+            let c2 = w.add_channel(s2, "/perception/objects", "json", &BTreeMap::new())?;
+            (Encoding::Json, c1, c2)
+        }
+    };
+    Ok((ego_ch, obj_ch))
+}
+
+/// The vehicles ahead and behind row `i` (its flipped x and its length), as objects with net
+/// gaps: positive ahead, negative behind.
+fn objects_around(
+    t: &Tracks,
+    i: usize,
+    (x, len): (f64, f64),
+    signs: &BTreeMap<i64, i32>,
+    class: &BTreeMap<i64, String>,
+) -> Vec<Obj> {
+    let frame = t.frame[i];
+    let mut objs = Vec::new();
+    for (other, ahead) in [(t.preceding_id[i], true), (t.following_id[i], false)] {
+        if other <= 0 {
+            continue;
+        }
+        let Some(j) = t.row_at(other, frame) else {
+            continue;
+        };
+        let (xo, vo, ao) = flipped(t, j, signs.get(&other).copied().unwrap_or(0));
+        // Net gaps: positive ahead, negative behind.
+        let gap = if ahead {
+            xo - x - len
+        } else {
+            -(x - xo - t.width[j])
+        };
+        objs.push(Obj {
+            track: other,
+            class: class.get(&other).cloned().unwrap_or_default(),
+            lane: t.lane_id[j],
+            in_lane: ahead,
+            gap,
+            v: vo,
+            a: ao,
+            len: t.width[j],
+        });
+    }
+    objs
+}
+
+/// The ego state of one message.
+struct EgoFields<'a> {
+    stamp: i64,
+    name: &'a str,
+    v: f64,
+    a: f64,
+    lane: i64,
+    len: f64,
+}
+
+/// The ego-state and object-list messages of one frame, encoded.
+fn encode(enc: Encoding, protos: &Protos, ego: &EgoFields, objs: &[Obj]) -> (Vec<u8>, Vec<u8>) {
+    let EgoFields {
+        stamp,
+        name,
+        v,
+        a,
+        lane,
+        len,
+    } = *ego;
+    match enc {
+        Encoding::Protobuf => {
+            let mut m = DynamicMessage::new(protos.ego.clone());
+            m.set_field_by_name("stamp_ns", Value::I64(stamp));
+            m.set_field_by_name("vehicle_id", Value::String(name.to_string()));
+            m.set_field_by_name("speed", Value::F64(v));
+            m.set_field_by_name("accel", Value::F64(a));
+            m.set_field_by_name("lane_id", Value::I64(lane));
+            m.set_field_by_name("length", Value::F64(len));
+            let mut l = DynamicMessage::new(protos.list.clone());
+            l.set_field_by_name("stamp_ns", Value::I64(stamp));
+            let list: Vec<Value> = objs
+                .iter()
+                .map(|o| {
+                    let mut m = DynamicMessage::new(protos.obj.clone());
+                    m.set_field_by_name("track_id", Value::I64(o.track));
+                    m.set_field_by_name("class", Value::String(o.class.clone()));
+                    m.set_field_by_name("lane_id", Value::I64(o.lane));
+                    m.set_field_by_name("in_ego_lane", Value::Bool(o.in_lane));
+                    m.set_field_by_name("gap", Value::F64(o.gap));
+                    m.set_field_by_name("speed", Value::F64(o.v));
+                    m.set_field_by_name("accel", Value::F64(o.a));
+                    m.set_field_by_name("length", Value::F64(o.len));
+                    Value::Message(m)
+                })
+                .collect();
+            l.set_field_by_name("objects", Value::List(list));
+            (m.encode_to_vec(), l.encode_to_vec())
+        }
+        Encoding::Json => {
+            let ego = serde_json::json!({
+                "stamp_ns": stamp, "vehicle_id": name, "speed": v, "accel": a,
+                "lane_id": lane, "length": len,
+            });
+            let list = serde_json::json!({
+                "stamp_ns": stamp,
+                "objects": objs.iter().map(|o| serde_json::json!({
+                    "track_id": o.track, "class": o.class, "lane_id": o.lane,
+                    "in_ego_lane": o.in_lane, "gap": o.gap, "speed": o.v,
+                    "accel": o.a, "length": o.len,
+                })).collect::<Vec<_>>(),
+            });
+            (
+                serde_json::to_vec(&ego).expect("JSON"),
+                serde_json::to_vec(&list).expect("JSON"),
+            )
+        }
+    }
 }
