@@ -52,6 +52,7 @@ fn main() {
         seed: 0,
         bins: BinOptions::default(),
         review: ReviewChoice::TopAndRandom(20),
+        review_exclude_flagged: false,
         force: false,
     };
     let t = Instant::now();

@@ -105,6 +105,7 @@ fn merged_partials_give_the_single_scan() {
                 ..BinOptions::default()
             },
             review: ReviewChoice::TopAndRandom(2),
+            review_exclude_flagged: false,
             force: false,
         };
         let single = tmp.path().join(format!("single-{per:?}"));
@@ -168,6 +169,7 @@ fn a_partial_cannot_be_merged_twice() {
         seed: 0,
         bins: BinOptions::default(),
         review: ReviewChoice::All,
+        review_exclude_flagged: false,
         force: false,
     };
     let mine: Vec<(usize, &Input)> = resolved.inputs.iter().enumerate().collect();

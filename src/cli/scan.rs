@@ -63,6 +63,10 @@ pub struct ScanArgs {
     /// Pairs in review.rrd: N most interactive plus N random ones, or `all`.
     #[arg(long, default_value = "20")]
     review: String,
+    /// Leave pairs with data-quality flags (implausible or emergency-level motion, see
+    /// docs/review.md) out of review.rrd.
+    #[arg(long)]
+    review_exclude_flagged: bool,
     /// Write into a non-empty output directory, replacing cf-scan's outputs there.
     #[arg(long)]
     force: bool,
@@ -143,6 +147,7 @@ impl ScanArgs {
                 log_count: self.log_count,
             },
             review,
+            review_exclude_flagged: self.review_exclude_flagged,
             force: self.force,
         })
     }

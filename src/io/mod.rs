@@ -2,6 +2,7 @@
 //! [`Staging`] for output directories), Parquet record batches, and rerun recording files.
 
 mod atomic;
+pub(crate) mod blueprint;
 mod parquet;
 pub(crate) mod rrd;
 mod staging;

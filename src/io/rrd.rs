@@ -49,11 +49,26 @@ impl RrdFile {
     }
 
     /// Sends `blueprint` (activated), finalises the file and moves it into place.
-    pub fn finish(mut self, blueprint: Blueprint) -> Result<()> {
+    pub fn finish(self, blueprint: Blueprint) -> Result<()> {
+        self.finish_by(|rec| blueprint.send(rec, BlueprintActivation::default()))
+    }
+
+    /// Sends the blueprint of [`super::blueprint`]'s `root` and `time`, finalises the file and
+    /// moves it into place.
+    pub fn finish_with(
+        self,
+        root: &super::blueprint::Container,
+        time: &super::blueprint::TimePanel,
+    ) -> Result<()> {
+        self.finish_by(|rec| super::blueprint::send(rec, root, time))
+    }
+
+    fn finish_by(
+        mut self,
+        send: impl FnOnce(&RecordingStream) -> rerun::RecordingStreamResult<()>,
+    ) -> Result<()> {
         let rec = self.rec.take().expect("not finished");
-        blueprint
-            .send(&rec, BlueprintActivation::default())
-            .map_err(|e| self.err(e))?;
+        send(&rec).map_err(|e| self.err(e))?;
         rec.flush_blocking().map_err(|e| self.err(e))?;
         // Dropping the last handle finalises the file (footer and manifest).
         rec.disconnect();

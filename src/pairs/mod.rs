@@ -4,6 +4,7 @@
 
 mod extract;
 mod frames;
+pub mod quality;
 mod summary;
 mod table;
 

@@ -2,34 +2,43 @@
 //!
 //! Entity layout (pair ids are made path-safe: characters other than letters, digits, `-` and
 //! `_` become `_`; the original id is in `pairs/<id>/info`):
-//! - `summary` (text), `population/histogram_js`, `population/histogram_w2` (bar charts, one bar
-//!   per bin at the bin centre, bar width = bin width);
+//! - `review/index` (markdown: the reviewed pairs in tab order with rank, score, duration,
+//!   speed range, flags and entity path), `summary` (text), `population/histogram_js`,
+//!   `population/histogram_w2` (bar charts, one bar per bin at the bin centre, bar width = bin
+//!   width);
 //! - `pairs/<id>/speed/{v_foll,v_lead}` m/s, `pairs/<id>/gap/gap` m,
-//!   `pairs/<id>/accel/{a_foll,a_lead}` m/s², `pairs/<id>/js/js` nats, `pairs/<id>/w2/w2` m/s²,
-//!   each sampled subset's frames as points on the sampling score (`pairs/<id>/<score>/<subset>`)
-//!   and its threshold as a line (`pairs/<id>/<score>/threshold_<subset>`);
+//!   `pairs/<id>/accel/{a_foll,a_lead}` m/s², `pairs/<id>/js/js` nats, `pairs/<id>/w2/w2` m/s²;
+//! - on the sampling score (`pairs/<id>/<score>/...`): the frames of the smallest subset of each
+//!   kind as points (`interactive`, `non_interactive`, `random`), and the thresholds of those
+//!   subsets as lines (`threshold_interactive`, `threshold_non_interactive`);
+//! - data-quality flags ([`crate::pairs::quality`]) as crosses at their worst sample, on the
+//!   acceleration plot (`pairs/<id>/accel/flagged`, m/s²) or the gap plot
+//!   (`pairs/<id>/gap/flagged`, m);
 //! - `pairs/<id>/topdown/{lane,marks,follower,leader}`: a top-down view in metres in the
 //!   follower's frame (follower front bumper at x = 0, leader ahead at the gap); lane marks move
 //!   backwards at the follower's speed, so the view shows both the gap and the motion;
-//! - `pairs/<id>/info`: the pair id, source, why it is reviewed.
+//! - `pairs/<id>/info`: the pair id, source, why it is reviewed, its subsets and flags.
 //!
-//! Time lines: `pair_time` (s since the pair's first sample, the blueprint's default) and
-//! `recording_time` (s, the source's own clock). A blueprint is sent: one tab of population
-//! figures and one tab per reviewed pair, so the recording opens readable.
+//! Time lines: `pair_time` (s from the pair's most intense frame — the frame with the highest
+//! sampling score — so every pair's intense moment is at 0; the blueprint's default) and
+//! `recording_time` (s, the source's own clock). A blueprint is sent: an overview tab (index and
+//! histograms), the summary, then one tab per reviewed pair in the order of [`Why`]: the most
+//! interactive by rank, then the random ones. The pair tabs' plots show the pair's own time
+//! range on `pair_time`.
 
 use std::path::Path;
 
-use rerun::blueprint::{
-    BarChartView, Blueprint, ContainerLike, Horizontal, Spatial2DView, Tabs, TextDocumentView,
-    TimePanel, TimeSeriesView, Vertical,
-};
+use rerun::components::MarkerShape;
+use rerun::external::re_sdk_types::blueprint::components::Corner2D;
 
+use crate::io::blueprint::{Container, Layout, Part, TimePanel, View};
 use crate::io::rrd::RrdFile;
 
 use crate::Result;
 use crate::histogram::{Bins, Histogram};
 use crate::pairs::Pair;
-use crate::sample::Kind;
+use crate::pairs::quality::{Check, Flag, Severity};
+use crate::sample::{Kind, fmt_pct};
 
 /// The frames of one subset in one reviewed pair.
 #[derive(Debug, Clone)]
@@ -37,10 +46,63 @@ pub struct Marks {
     /// Subset file stem, e.g. `interactive_3pct`.
     pub subset: String,
     pub kind: Kind,
+    /// Subset size, percent (see [`crate::sample::SubsetSpec`]).
+    pub pct: f64,
     /// Sample indices into the pair.
     pub samples: Vec<usize>,
     /// Threshold on the sampling score (interactive / non-interactive only).
     pub threshold: Option<f64>,
+}
+
+/// Why a pair is reviewed; the recording orders its tabs by this.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Why {
+    /// Rank `rank` (1 = highest) by the pair's mean sampling score `mean`.
+    MostInteractive { rank: usize, mean: f64 },
+    /// The `rank`-th of the pairs drawn at random (in pair order), mean sampling score `mean`.
+    Random { rank: usize, mean: f64 },
+    /// Every pair is reviewed; rank by mean sampling score.
+    All { rank: usize, mean: f64 },
+}
+
+impl Why {
+    /// Tab order: most interactive by rank, then random by rank (then all by rank).
+    pub fn order(&self) -> (u8, usize) {
+        match *self {
+            Why::MostInteractive { rank, .. } => (0, rank),
+            Why::Random { rank, .. } => (1, rank),
+            Why::All { rank, .. } => (2, rank),
+        }
+    }
+
+    /// The pair's mean sampling score.
+    pub fn mean(&self) -> f64 {
+        match *self {
+            Why::MostInteractive { mean, .. }
+            | Why::Random { mean, .. }
+            | Why::All { mean, .. } => mean,
+        }
+    }
+
+    /// The short tag that starts the pair's tab name: `#3`, `R3`, or `3`.
+    pub fn tag(&self) -> String {
+        match *self {
+            Why::MostInteractive { rank, .. } => format!("#{rank}"),
+            Why::Random { rank, .. } => format!("R{rank}"),
+            Why::All { rank, .. } => format!("{rank}"),
+        }
+    }
+
+    /// E.g. `most interactive #1 (mean 0.0964)`.
+    pub fn describe(&self) -> String {
+        match *self {
+            Why::MostInteractive { rank, mean } => {
+                format!("most interactive #{rank} (mean {mean:.4})")
+            }
+            Why::Random { rank, mean } => format!("random #{rank} (mean {mean:.4})"),
+            Why::All { rank, mean } => format!("all pairs, #{rank} by mean (mean {mean:.4})"),
+        }
+    }
 }
 
 /// One pair to review.
@@ -51,11 +113,56 @@ pub struct ReviewPair<'a> {
     pub scored: &'a [usize],
     pub js: &'a [f64],
     pub w2: &'a [f64],
-    /// Why the pair is reviewed, e.g. `most interactive #1`.
-    pub reason: String,
+    pub why: Why,
     /// Name of the sampling score (`js` or `w2`).
     pub by: &'a str,
     pub marks: Vec<Marks>,
+    /// The pair's data-quality flags.
+    pub flags: &'a [Flag],
+}
+
+impl ReviewPair<'_> {
+    /// The sampling score of scored frame `k`.
+    fn by_value(&self, k: usize) -> f64 {
+        if self.by == "w2" {
+            self.w2[k]
+        } else {
+            self.js[k]
+        }
+    }
+
+    /// The scored frame with the highest finite sampling score (the first of equals), as
+    /// (sample index, score).
+    pub fn peak(&self) -> Option<(usize, f64)> {
+        let mut best: Option<(usize, f64)> = None;
+        for k in 0..self.scored.len() {
+            let v = self.by_value(k);
+            if v.is_finite() && best.is_none_or(|(_, b)| v > b) {
+                best = Some((self.scored[k], v));
+            }
+        }
+        best
+    }
+
+    /// The smallest subset of `kind`.
+    fn tightest(&self, kind: Kind) -> Option<&Marks> {
+        self.marks
+            .iter()
+            .filter(|m| m.kind == kind)
+            .min_by(|a, b| a.pct.total_cmp(&b.pct))
+    }
+
+    /// The tab name: tag, mean score, a warning sign when flagged, the pair id.
+    fn tab_name(&self) -> String {
+        let warn = if self.flags.is_empty() { "" } else { " ⚠" };
+        format!(
+            "{} {} {:.3}{warn} · {}",
+            self.why.tag(),
+            self.by,
+            self.why.mean(),
+            self.pair.pair_id
+        )
+    }
 }
 
 /// A population histogram to show.
@@ -67,11 +174,17 @@ pub struct ReviewHistogram<'a> {
     pub hist: &'a Histogram,
 }
 
+/// One line of the review index, and the pair's tab.
+struct Reviewed {
+    why: Why,
+    line: String,
+    tab: Container,
+}
+
 /// Writes `review.rrd` pair by pair; the file appears on [`ReviewWriter::finish`].
 pub struct ReviewWriter {
     file: RrdFile,
-    tabs: Vec<ContainerLike>,
-    pairs: usize,
+    reviewed: Vec<Reviewed>,
 }
 
 /// Makes a pair id usable as one entity-path part.
@@ -87,12 +200,36 @@ pub fn path_safe(id: &str) -> String {
         .collect()
 }
 
-fn kind_color(k: Kind, shade: usize) -> [u8; 3] {
-    let s = (shade.min(3) * 40) as u8;
+fn kind_color(k: Kind) -> [u8; 3] {
     match k {
-        Kind::Interactive => [230 - s, 40 + s / 2, 40 + s / 2],
-        Kind::NonInteractive => [40 + s / 2, 90 + s / 2, 230 - s],
-        Kind::Random => [120 + s, 120 + s, 120 + s],
+        Kind::Interactive => [220, 40, 40],
+        Kind::NonInteractive => [40, 90, 230],
+        Kind::Random => [110, 110, 110],
+    }
+}
+
+fn kind_marker(k: Kind) -> MarkerShape {
+    match k {
+        Kind::Interactive => MarkerShape::Up,
+        Kind::NonInteractive => MarkerShape::Down,
+        Kind::Random => MarkerShape::Circle,
+    }
+}
+
+/// Where a flag is drawn: the acceleration plot for accelerations and speed changes, the gap
+/// plot for the gap and its rate.
+fn flag_plot(f: &Flag) -> &'static str {
+    match f.check {
+        Check::Accel | Check::SpeedChange | Check::SpeedStep => "accel",
+        Check::Kinematics | Check::Gap => "gap",
+    }
+}
+
+/// The value a flag's cross is drawn at, in its plot's unit (m/s², m).
+fn flag_value(p: &Pair, f: &Flag) -> f64 {
+    match f.check {
+        Check::Kinematics => p.samples.gap[f.worst_sample],
+        _ => f.worst,
     }
 }
 
@@ -101,8 +238,7 @@ impl ReviewWriter {
     pub fn create(dest: &Path) -> Result<Self> {
         Ok(ReviewWriter {
             file: RrdFile::create(dest)?,
-            tabs: Vec::new(),
-            pairs: 0,
+            reviewed: Vec::new(),
         })
     }
 
@@ -110,12 +246,20 @@ impl ReviewWriter {
     pub fn add_pair(&mut self, r: &ReviewPair) -> Result<()> {
         let base = format!("pairs/{}", path_safe(&r.pair.pair_id));
         let geo = TopDown::of(r.pair);
+        let peak = r.peak();
+        let t0 = match peak {
+            Some((i, _)) => r.pair.samples.t_s[i],
+            None => r.pair.samples.t_s.first().copied().unwrap_or(0.0),
+        };
         self.log_styles(r, &base)?;
-        self.log_scene(r, &base, &geo)?;
-        self.log_frames(r, &base, &geo)?;
+        self.log_scene(r, &base, &geo, peak)?;
+        self.log_frames(r, &base, &geo, t0)?;
         self.file.rec().reset_time();
-        self.tabs.push(pair_tab(r, &base));
-        self.pairs += 1;
+        self.reviewed.push(Reviewed {
+            why: r.why,
+            line: index_line(r, &base, peak),
+            tab: pair_tab(r, &base, t0),
+        });
         Ok(())
     }
 
@@ -124,63 +268,89 @@ impl ReviewWriter {
         let rec = self.file.rec();
         let s = &r.pair.samples;
         let e = |e: rerun::RecordingStreamError| self.file.err(e);
-        let line = |path: &str, name: &str, color: [u8; 3]| -> Result<()> {
+        let line = |path: &str, name: &str, color: [u8; 3], width: f32| -> Result<()> {
             rec.log_static(
                 path,
                 &rerun::SeriesLines::new()
                     .with_names([name])
                     .with_colors([color])
-                    .with_widths([2.0]),
+                    .with_widths([width]),
             )
             .map_err(e)
         };
+        let points = |path: &str, name: &str, color: [u8; 3], m: MarkerShape, size: f32| {
+            rec.log_static(
+                path,
+                &rerun::SeriesPoints::new()
+                    .with_names([name])
+                    .with_colors([color])
+                    .with_markers([m])
+                    .with_marker_sizes([size]),
+            )
+            .map_err(e)
+        };
+        let (follower, leader) = ([20, 90, 200], [230, 120, 20]);
         line(
             &format!("{base}/speed/v_foll"),
             "v_foll [m/s]",
-            [20, 90, 200],
+            follower,
+            2.0,
         )?;
-        line(
-            &format!("{base}/speed/v_lead"),
-            "v_lead [m/s]",
-            [230, 120, 20],
-        )?;
-        line(&format!("{base}/gap/gap"), "gap [m]", [30, 140, 60])?;
+        line(&format!("{base}/speed/v_lead"), "v_lead [m/s]", leader, 2.0)?;
+        line(&format!("{base}/gap/gap"), "gap [m]", [30, 140, 60], 2.0)?;
         line(
             &format!("{base}/accel/a_foll"),
             "a_foll [m/s²]",
-            [20, 90, 200],
+            follower,
+            2.0,
         )?;
-        let has_a_lead = s.a_lead.iter().any(|a| a.is_some());
-        if has_a_lead {
+        if s.a_lead.iter().any(|a| a.is_some()) {
             line(
                 &format!("{base}/accel/a_lead"),
                 "a_lead [m/s²]",
-                [230, 120, 20],
+                leader,
+                2.0,
             )?;
         }
-        line(&format!("{base}/js/js"), "js [nats]", [120, 40, 160])?;
-        line(&format!("{base}/w2/w2"), "w2 [m/s²]", [120, 40, 160])?;
+        line(&format!("{base}/js/js"), "js [nats]", [120, 40, 160], 2.0)?;
+        line(&format!("{base}/w2/w2"), "w2 [m/s²]", [120, 40, 160], 2.0)?;
         let by = r.by;
-        for (i, m) in r.marks.iter().enumerate() {
-            let color = kind_color(m.kind, i / 3);
-            rec.log_static(
-                format!("{base}/{by}/{}", m.subset),
-                &rerun::SeriesPoints::new()
-                    .with_names([m.subset.as_str()])
-                    .with_colors([color])
-                    .with_markers([match m.kind {
-                        Kind::Interactive => rerun::components::MarkerShape::Up,
-                        Kind::NonInteractive => rerun::components::MarkerShape::Down,
-                        Kind::Random => rerun::components::MarkerShape::Circle,
-                    }])
-                    .with_marker_sizes([4.0]),
-            )
-            .map_err(e)?;
-            if m.threshold.is_some() {
+        for kind in Kind::ALL {
+            let Some(m) = r.tightest(kind) else { continue };
+            let what = match kind {
+                Kind::Interactive => format!("top {} %", fmt_pct(m.pct)),
+                Kind::NonInteractive => format!("bottom {} %", fmt_pct(m.pct)),
+                Kind::Random => format!("random {} %", fmt_pct(2.0 * m.pct)),
+            };
+            points(
+                &format!("{base}/{by}/{}", kind.name()),
+                &format!("{} ({what})", kind.name().replace('_', "-")),
+                kind_color(kind),
+                kind_marker(kind),
+                4.0,
+            )?;
+            if let Some(th) = m.threshold {
+                let op = if kind == Kind::Interactive {
+                    "≥"
+                } else {
+                    "≤"
+                };
                 line(
-                    &format!("{base}/{by}/threshold_{}", m.subset),
-                    &format!("threshold {}", m.subset),
-                    color,
+                    &format!("{base}/{by}/threshold_{}", kind.name()),
+                    &format!("{what}: {by} {op} {th:.4}"),
+                    kind_color(kind),
+                    1.0,
+                )?;
+            }
+        }
+        for plot in ["accel", "gap"] {
+            if r.flags.iter().any(|f| flag_plot(f) == plot) {
+                points(
+                    &format!("{base}/{plot}/flagged"),
+                    "data-quality flag",
+                    [0, 0, 0],
+                    MarkerShape::Cross,
+                    7.0,
                 )?;
             }
         }
@@ -188,9 +358,14 @@ impl ReviewWriter {
     }
 
     /// The lane lines and the pair's info document.
-    fn log_scene(&self, r: &ReviewPair, base: &str, geo: &TopDown) -> Result<()> {
+    fn log_scene(
+        &self,
+        r: &ReviewPair,
+        base: &str,
+        geo: &TopDown,
+        peak: Option<(usize, f64)>,
+    ) -> Result<()> {
         let rec = self.file.rec();
-        let s = &r.pair.samples;
         let e = |e: rerun::RecordingStreamError| self.file.err(e);
         let TopDown { x_start, x_end, .. } = *geo;
         let lane_w = 3.75f32;
@@ -207,60 +382,43 @@ impl ReviewWriter {
             .with_radii([0.08]),
         )
         .map_err(e)?;
-        let info = format!(
-            "# {}\n\n- reviewed: {}\n- source: `{}`\n- recording: {}\n- follower id: {}, leader id: {}\n- {} samples, {:.1} s; {} scored frames\n- `pair_time` is s since the first sample ({:.2} s on `recording_time`)\n",
-            r.pair.pair_id,
-            r.reason,
-            r.pair.source,
-            r.pair.recording,
-            r.pair.follower_id.map_or("-".into(), |v| v.to_string()),
-            r.pair.leader_id.map_or("-".into(), |v| v.to_string()),
-            s.len(),
-            s.duration_s(),
-            r.scored.len(),
-            s.t_s.first().copied().unwrap_or(0.0),
-        );
         rec.log_static(
             format!("{base}/info"),
-            &rerun::TextDocument::from_markdown(info),
+            &rerun::TextDocument::from_markdown(info_markdown(r, peak)),
         )
         .map_err(e)?;
-
         Ok(())
     }
 
-    /// Every sample of the pair on `pair_time` and `recording_time`: the series, the scores,
-    /// the subset markers and the top-down view.
-    fn log_frames(&self, r: &ReviewPair, base: &str, geo: &TopDown) -> Result<()> {
+    /// Every sample of the pair on `pair_time` (s from `t0`) and `recording_time`: the series,
+    /// the scores, the subset markers, the flags and the top-down view.
+    fn log_frames(&self, r: &ReviewPair, base: &str, geo: &TopDown, t0: f64) -> Result<()> {
         let rec = self.file.rec();
         let s = &r.pair.samples;
         let e = |e: rerun::RecordingStreamError| self.file.err(e);
-        let TopDown {
-            len_f,
-            len_l,
-            x_start,
-            x_end,
-        } = *geo;
         let by = r.by;
-        let t0 = s.t_s.first().copied().unwrap_or(0.0);
-        let mut x_f = 0.0f64; // distance the follower has driven, m
-        let mut score_row = 0usize;
-        let marks_at: Vec<(usize, usize)> = r
-            .marks
+        let tight: Vec<(Kind, &Marks)> = Kind::ALL
             .iter()
-            .enumerate()
-            .flat_map(|(mi, m)| m.samples.iter().map(move |&i| (i, mi)))
+            .filter_map(|&k| r.tightest(k).map(|m| (k, m)))
             .collect();
-        let mut marks_at = marks_at;
+        // (sample, kind) of every marked frame, in sample order.
+        let mut marks_at: Vec<(usize, Kind)> = tight
+            .iter()
+            .flat_map(|&(k, m)| m.samples.iter().map(move |&i| (i, k)))
+            .collect();
         marks_at.sort_unstable();
-        let mut mk = 0usize;
+        let mut flags_at: Vec<(usize, &Flag)> =
+            r.flags.iter().map(|f| (f.worst_sample, f)).collect();
+        flags_at.sort_by_key(|&(i, f)| (i, f.severity, f.check, f.who));
+        let (mut mk, mut fk, mut score_row) = (0usize, 0usize, 0usize);
+        let mut x_f = 0.0f64; // distance the follower has driven, m
+        let sc = |v: f64| rerun::Scalars::single(v);
         for i in 0..s.len() {
             if i > 0 {
                 x_f += 0.5 * (s.v_foll[i] + s.v_foll[i - 1]) * (s.t_s[i] - s.t_s[i - 1]);
             }
-            rec.set_duration_secs("pair_time", s.t_s[i] - t0);
-            rec.set_duration_secs("recording_time", s.t_s[i]);
-            let sc = |v: f64| rerun::Scalars::single(v);
+            set_secs(rec, "pair_time", s.t_s[i] - t0);
+            set_secs(rec, "recording_time", s.t_s[i]);
             rec.log(format!("{base}/speed/v_foll"), &sc(s.v_foll[i]))
                 .map_err(e)?;
             rec.log(format!("{base}/speed/v_lead"), &sc(s.v_lead[i]))
@@ -281,69 +439,101 @@ impl ReviewWriter {
                 if w2.is_finite() {
                     rec.log(format!("{base}/w2/w2"), &sc(w2)).map_err(e)?;
                 }
-                by_value = Some(if by == "w2" { w2 } else { js });
+                by_value = Some(r.by_value(score_row));
                 score_row += 1;
             }
             while mk < marks_at.len() && marks_at[mk].0 == i {
                 if let Some(v) = by_value {
-                    let m = &r.marks[marks_at[mk].1];
-                    rec.log(format!("{base}/{by}/{}", m.subset), &sc(v))
+                    let kind = marks_at[mk].1;
+                    rec.log(format!("{base}/{by}/{}", kind.name()), &sc(v))
                         .map_err(e)?;
                 }
                 mk += 1;
             }
+            while fk < flags_at.len() && flags_at[fk].0 == i {
+                let f = flags_at[fk].1;
+                let plot = flag_plot(f);
+                rec.log(format!("{base}/{plot}/flagged"), &sc(flag_value(r.pair, f)))
+                    .map_err(e)?;
+                fk += 1;
+            }
             if i == 0 || i + 1 == s.len() {
-                for m in &r.marks {
+                for &(k, m) in &tight {
                     if let Some(th) = m.threshold {
-                        rec.log(format!("{base}/{by}/threshold_{}", m.subset), &sc(th))
+                        rec.log(format!("{base}/{by}/threshold_{}", k.name()), &sc(th))
                             .map_err(e)?;
                     }
                 }
             }
-            // Top-down view in the follower's frame.
-            let gap = s.gap[i];
-            rec.log(
-                format!("{base}/topdown/follower"),
-                &rerun::Boxes2D::from_mins_and_sizes(
-                    [(-len_f as f32, -0.9)],
-                    [(len_f as f32, 1.8)],
-                )
-                .with_colors([[20, 90, 200]])
-                .with_labels([format!("follower {:.1} m/s", s.v_foll[i])]),
-            )
-            .map_err(e)?;
-            rec.log(
-                format!("{base}/topdown/leader"),
-                &rerun::Boxes2D::from_mins_and_sizes([(gap as f32, -0.9)], [(len_l as f32, 1.8)])
-                    .with_colors([[230, 120, 20]])
-                    .with_labels([format!("leader {:.1} m/s, gap {:.1} m", s.v_lead[i], gap)]),
-            )
-            .map_err(e)?;
-            let period = 12.0; // 3 m dash, 9 m space, as on a German motorway
-            let phase = -(x_f % period);
-            let mut strips = Vec::new();
-            let mut x = x_start + (phase - x_start).rem_euclid(period);
-            while x < x_end {
-                strips.push([(x as f32, 0.0f32), ((x + 3.0).min(x_end) as f32, 0.0)]);
-                x += period;
-            }
-            rec.log(
-                format!("{base}/topdown/marks"),
-                &rerun::LineStrips2D::new(strips)
-                    .with_colors([[200, 200, 200]])
-                    .with_radii([0.1]),
-            )
-            .map_err(e)?;
+            self.log_topdown(base, geo, s, i, x_f)?;
         }
         Ok(())
     }
-    /// Logs the population histograms and the summary, sends the blueprint and moves the file
-    /// into place.
+
+    /// The top-down view of sample `i` in the follower's frame (`x_f`: distance the follower
+    /// has driven, m).
+    fn log_topdown(
+        &self,
+        base: &str,
+        geo: &TopDown,
+        s: &crate::pairs::Samples,
+        i: usize,
+        x_f: f64,
+    ) -> Result<()> {
+        let rec = self.file.rec();
+        let e = |e: rerun::RecordingStreamError| self.file.err(e);
+        let TopDown {
+            len_f,
+            len_l,
+            x_start,
+            x_end,
+        } = *geo;
+        let gap = s.gap[i];
+        rec.log(
+            format!("{base}/topdown/follower"),
+            &rerun::Boxes2D::from_mins_and_sizes([(-len_f as f32, -0.9)], [(len_f as f32, 1.8)])
+                .with_colors([[20, 90, 200]])
+                .with_labels([format!("follower {:.1} m/s", s.v_foll[i])]),
+        )
+        .map_err(e)?;
+        rec.log(
+            format!("{base}/topdown/leader"),
+            &rerun::Boxes2D::from_mins_and_sizes([(gap as f32, -0.9)], [(len_l as f32, 1.8)])
+                .with_colors([[230, 120, 20]])
+                .with_labels([format!("leader {:.1} m/s, gap {:.1} m", s.v_lead[i], gap)]),
+        )
+        .map_err(e)?;
+        let period = 12.0; // 3 m dash, 9 m space, as on a German motorway
+        let phase = -(x_f % period);
+        let mut strips = Vec::new();
+        let mut x = x_start + (phase - x_start).rem_euclid(period);
+        while x < x_end {
+            strips.push([(x as f32, 0.0f32), ((x + 3.0).min(x_end) as f32, 0.0)]);
+            x += period;
+        }
+        rec.log(
+            format!("{base}/topdown/marks"),
+            &rerun::LineStrips2D::new(strips)
+                .with_colors([[200, 200, 200]])
+                .with_radii([0.1]),
+        )
+        .map_err(e)
+    }
+
+    /// Logs the index, the population histograms and the summary, sends the blueprint and
+    /// moves the file into place. Returns the number of reviewed pairs.
     pub fn finish(mut self, hists: &[ReviewHistogram], summary_md: &str) -> Result<usize> {
         let rec = self.file.rec();
+        let e = |e: rerun::RecordingStreamError| self.file.err(e);
+        self.reviewed.sort_by_key(|r| r.why.order());
         rec.log_static("summary", &rerun::TextDocument::from_markdown(summary_md))
-            .map_err(|e| self.file.err(e))?;
-        let mut views: Vec<ContainerLike> = Vec::new();
+            .map_err(e)?;
+        rec.log_static(
+            "review/index",
+            &rerun::TextDocument::from_markdown(index_markdown(&self.reviewed)),
+        )
+        .map_err(e)?;
+        let mut views: Vec<Part> = Vec::new();
         for h in hists {
             let n = h.bins.len();
             let centers: Vec<f64> = (0..n)
@@ -361,60 +551,206 @@ impl ReviewWriter {
                     .with_widths(widths)
                     .with_color([70, 110, 160]),
             )
-            .map_err(|e| self.file.err(e))?;
+            .map_err(e)?;
             views.push(
-                BarChartView::new(format!("frames per bin of {} [{}]", h.score, h.unit))
-                    .with_origin(format!("/{path}").as_str())
-                    .into(),
+                View::bar_chart(
+                    format!("frames per bin of {} [{}]", h.score, h.unit),
+                    format!("/{path}"),
+                )
+                .into(),
             );
         }
-        let overview = Vertical::new([
-            Horizontal::new(views).into(),
-            TextDocumentView::new("summary")
-                .with_origin("/summary")
-                .into(),
-        ])
-        .with_name("population")
-        .into();
-        let mut tabs = vec![overview];
-        tabs.append(&mut self.tabs);
-        let blueprint = Blueprint::new(Tabs::new(tabs))
-            .with_time_panel(TimePanel::new().with_timeline("pair_time"))
-            .with_auto_views(false);
-        let pairs = self.pairs;
-        self.file.finish(blueprint)?;
+        let overview = Container::new(
+            Layout::Horizontal,
+            vec![
+                View::text_document("reviewed pairs, in tab order", "/review/index").into(),
+                Container::new(Layout::Vertical, views).into(),
+            ],
+        )
+        .shares(vec![3.0, 2.0])
+        .named("overview");
+        let summary = Container::new(
+            Layout::Vertical,
+            vec![View::text_document("summary", "/summary").into()],
+        )
+        .named("summary");
+        let mut tabs: Vec<Part> = vec![overview.into(), summary.into()];
+        let pairs = self.reviewed.len();
+        tabs.extend(self.reviewed.drain(..).map(|r| r.tab.into()));
+        let root = Container::new(Layout::Tabs, tabs).active(0);
+        let time = TimePanel {
+            timeline: Some("pair_time".into()),
+            paused: true,
+        };
+        self.file.finish_with(&root, &time)?;
         Ok(pairs)
     }
 }
 
-/// The pair's tab of the blueprint.
-fn pair_tab(r: &ReviewPair, base: &str) -> ContainerLike {
-    let ts = |name: &str, path: String| -> ContainerLike {
-        TimeSeriesView::new(name).with_origin(path.as_str()).into()
-    };
-    Vertical::new([
-        Horizontal::new([
-            ts("speed [m/s]", format!("/{base}/speed")),
-            ts("gap [m]", format!("/{base}/gap")),
-            ts("acceleration [m/s²]", format!("/{base}/accel")),
-        ])
-        .into(),
-        Horizontal::new([
-            ts("js [nats]", format!("/{base}/js")),
-            ts("w2 [m/s²]", format!("/{base}/w2")),
-            TextDocumentView::new("pair")
-                .with_origin(format!("/{base}/info").as_str())
-                .into(),
-        ])
-        .into(),
-        Spatial2DView::new("top-down, follower frame [m]")
-            .with_origin(format!("/{base}/topdown").as_str())
-            .into(),
-    ])
-    .with_name(format!("{} ({})", r.pair.pair_id, r.reason))
-    .into()
+/// Sets a duration timeline to `secs`, which may be negative (`set_duration_secs` goes through
+/// `std::time::Duration` and drops negative times).
+fn set_secs(rec: &rerun::RecordingStream, timeline: &'static str, secs: f64) {
+    rec.set_time(
+        timeline,
+        rerun::TimeCell::from_duration_nanos((secs * 1e9).round() as i64),
+    );
 }
 
+/// The pair's info document: why it is reviewed, its source, subsets and flags.
+fn info_markdown(r: &ReviewPair, peak: Option<(usize, f64)>) -> String {
+    let s = &r.pair.samples;
+    let by = r.by;
+    let mut md = format!(
+        "# {}\n\n- reviewed: {}\n- source: `{}`\n- recording: {}\n- follower id: {}, leader id: {}\n- {} samples, {:.1} s; {} scored frames\n",
+        r.pair.pair_id,
+        r.why.describe(),
+        r.pair.source,
+        r.pair.recording,
+        r.pair.follower_id.map_or("-".into(), |v| v.to_string()),
+        r.pair.leader_id.map_or("-".into(), |v| v.to_string()),
+        s.len(),
+        s.duration_s(),
+        r.scored.len(),
+    );
+    match peak {
+        Some((i, v)) => md.push_str(&format!(
+            "- most intense frame: {by} = {v:.4} at {:.2} s on `recording_time` (frame {}); `pair_time` is s from it\n",
+            s.t_s[i], s.frame[i]
+        )),
+        None => md.push_str(&format!(
+            "- no scored frame; `pair_time` is s from the first sample ({:.2} s on `recording_time`)\n",
+            s.t_s.first().copied().unwrap_or(0.0)
+        )),
+    }
+    md.push_str("\n## subsets (frames of this pair)\n\n");
+    for m in &r.marks {
+        let th = m
+            .threshold
+            .map(|t| {
+                let op = if m.kind == Kind::Interactive {
+                    "≥"
+                } else {
+                    "≤"
+                };
+                format!(", {by} {op} {t:.4}")
+            })
+            .unwrap_or_default();
+        md.push_str(&format!("- `{}`: {}{th}\n", m.subset, m.samples.len()));
+    }
+    md.push_str("\n## data-quality flags\n\n");
+    if r.flags.is_empty() {
+        md.push_str("none\n");
+    }
+    for f in r.flags {
+        md.push_str(&format!("- {}\n", f.describe()));
+    }
+    md
+}
+
+/// The pair's line of the review index.
+fn index_line(r: &ReviewPair, base: &str, peak: Option<(usize, f64)>) -> String {
+    let s = &r.pair.samples;
+    let range = |v: &[f64]| {
+        let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        format!("{lo:.1}–{hi:.1}")
+    };
+    let peak = peak.map_or("-".into(), |(i, v)| format!("{v:.3} at {:.1} s", s.t_s[i]));
+    let worst = r.flags.iter().map(|f| f.severity).min();
+    let flags = match worst {
+        None => String::new(),
+        Some(Severity::Implausible) => format!("⚠ {} implausible", r.flags.len()),
+        Some(Severity::Emergency) => format!("⚠ {} emergency", r.flags.len()),
+    };
+    format!(
+        "| {} | `{}` | {:.4} | {peak} | {:.0} | {} | {} | {flags} | `{base}` |",
+        r.why.tag(),
+        r.pair.pair_id,
+        r.why.mean(),
+        s.duration_s(),
+        range(&s.v_foll),
+        range(&s.v_lead),
+    )
+}
+
+/// The review index: the reviewed pairs in tab order.
+fn index_markdown(reviewed: &[Reviewed]) -> String {
+    let by_hint = "#N: N-th most interactive by mean score; RN: N-th random pair";
+    let mut md = format!(
+        "# reviewed pairs\n\n{} pairs, in tab order ({by_hint}). Peak: the most intense frame (at `pair_time` = 0 in the pair's tab; time on `recording_time`). ⚠: data-quality flags (see the pair's info).\n\n| tab | pair | mean score | peak | duration [s] | v_foll [m/s] | v_lead [m/s] | flags | entity |\n|---|---|---|---|---|---|---|---|---|\n",
+        reviewed.len()
+    );
+    for r in reviewed {
+        md.push_str(&r.line);
+        md.push('\n');
+    }
+    md
+}
+
+/// The pair's tab of the blueprint; its plots show the pair's time range on `pair_time`
+/// (s from `t0`).
+fn pair_tab(r: &ReviewPair, base: &str, t0: f64) -> Container {
+    let s = &r.pair.samples;
+    let (lo, hi) = match (s.t_s.first(), s.t_s.last()) {
+        (Some(a), Some(b)) => (a - t0, b - t0),
+        _ => (0.0, 0.0),
+    };
+    let pad = 0.02 * (hi - lo).max(1.0);
+    let ts = |name: String, path: String| {
+        View::time_series(name, path).time_axis_range(lo - pad, hi + pad)
+    };
+    let by = r.by;
+    let other = if by == "w2" { "js" } else { "w2" };
+    let unit = |score: &str| if score == "w2" { "m/s²" } else { "nats" };
+    let flagged = if r.flags.is_empty() { "" } else { ", ✕ flag" };
+    let by_plot = ts(
+        format!("{by} [{}] (sampling score)", unit(by)),
+        format!("/{base}/{by}"),
+    )
+    .legend_at(Corner2D::LeftTop);
+    let other_plot = ts(
+        format!("{other} [{}]", unit(other)),
+        format!("/{base}/{other}"),
+    )
+    .no_legend();
+    Container::new(
+        Layout::Vertical,
+        vec![
+            Container::new(
+                Layout::Horizontal,
+                vec![
+                    ts(
+                        "speed [m/s]: follower blue, leader orange".into(),
+                        format!("/{base}/speed"),
+                    )
+                    .no_legend()
+                    .into(),
+                    ts(format!("gap [m]{flagged}"), format!("/{base}/gap"))
+                        .no_legend()
+                        .into(),
+                    ts(
+                        format!("acceleration [m/s²]: follower blue, leader orange{flagged}"),
+                        format!("/{base}/accel"),
+                    )
+                    .no_legend()
+                    .into(),
+                ],
+            )
+            .into(),
+            Container::new(
+                Layout::Horizontal,
+                vec![
+                    by_plot.into(),
+                    other_plot.into(),
+                    View::text_document("pair", format!("/{base}/info")).into(),
+                ],
+            )
+            .into(),
+            View::spatial_2d("top-down, follower frame [m]", format!("/{base}/topdown")).into(),
+        ],
+    )
+    .named(r.tab_name())
+}
 /// Where the top-down view draws the two vehicles and the lane, m (follower frame).
 #[derive(Debug, Clone, Copy)]
 struct TopDown {

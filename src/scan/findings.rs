@@ -7,6 +7,7 @@ use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
 
+use crate::report::review::Why;
 use crate::sample::{Kind, Per, Selection, SubsetSpec, group_seed, select};
 use crate::stats;
 
@@ -31,7 +32,9 @@ pub struct Findings {
     pub w2_lines: Vec<(f64, f64, f64)>,
     pub labels: Labels,
     /// Review pairs by pair index, with the reason.
-    pub review: HashMap<usize, String>,
+    pub review: HashMap<usize, Why>,
+    /// Pairs with data-quality flags left out of the review.
+    pub review_excluded: usize,
 }
 
 /// The sampling score of frame `k` of `s`.
@@ -147,7 +150,13 @@ pub fn statistics(
     };
     let js_lines = pop_thresholds(&sorted_js);
     let w2_lines = pop_thresholds(&sorted_w2);
-    let review = choose_review(scored, opts.review, opts.seed, by);
+    let (review, review_excluded) = choose_review(
+        scored,
+        opts.review,
+        opts.review_exclude_flagged,
+        opts.seed,
+        by,
+    );
     Findings {
         specs,
         selections,
@@ -159,38 +168,48 @@ pub fn statistics(
         w2_lines,
         labels: part.labels(),
         review,
+        review_excluded,
     }
 }
 
-/// Review pairs by pair index, with the reason.
+/// Review pairs by pair index, with the reason; and how many pairs were left out for their
+/// flags. Pairs are ranked by their mean sampling score (the first of equals in pair order).
 fn choose_review(
     scored: &[&Scored],
     choice: ReviewChoice,
+    exclude_flagged: bool,
     seed: u64,
     by: By,
-) -> HashMap<usize, String> {
+) -> (HashMap<usize, Why>, usize) {
     let mut out = HashMap::new();
     let with_scores: Vec<usize> = (0..scored.len())
         .filter(|&i| !scored[i].scores.frame.is_empty())
         .collect();
+    let candidates: Vec<usize> = with_scores
+        .iter()
+        .copied()
+        .filter(|&i| !exclude_flagged || scored[i].flags.is_empty())
+        .collect();
+    let excluded = with_scores.len() - candidates.len();
+    let mean = |i: usize| {
+        let s = scored[i];
+        let k = s.scores.frame.len();
+        (0..k).map(|j| pick(by, s, j)).sum::<f64>() / k as f64
+    };
+    let mut ranked: Vec<(f64, usize)> = candidates.iter().map(|&i| (mean(i), i)).collect();
+    ranked.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
     match choice {
         ReviewChoice::All => {
-            for i in with_scores {
-                out.insert(i, "all pairs".to_string());
+            for (r, &(mean, i)) in ranked.iter().enumerate() {
+                out.insert(i, Why::All { rank: r + 1, mean });
             }
         }
         ReviewChoice::TopAndRandom(n) => {
-            let mean = |i: usize| {
-                let s = scored[i];
-                let k = s.scores.frame.len();
-                (0..k).map(|j| pick(by, s, j)).sum::<f64>() / k as f64
-            };
-            let mut ranked: Vec<(f64, usize)> = with_scores.iter().map(|&i| (mean(i), i)).collect();
-            ranked.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-            for (r, &(m, i)) in ranked.iter().take(n).enumerate() {
-                out.insert(i, format!("most interactive #{} (mean {m:.4})", r + 1));
+            for (r, &(mean, i)) in ranked.iter().take(n).enumerate() {
+                out.insert(i, Why::MostInteractive { rank: r + 1, mean });
             }
-            let mut rest: Vec<usize> = ranked.iter().skip(n).map(|&(_, i)| i).collect();
+            let mut rest: Vec<(usize, f64)> = ranked.iter().skip(n).map(|&(m, i)| (i, m)).collect();
+            rest.sort_by_key(|&(i, _)| i);
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x5EED_0F2E_71E3);
             let k = n.min(rest.len());
             for j in 0..k {
@@ -198,11 +217,11 @@ fn choose_review(
                 rest.swap(j, r);
             }
             let mut chosen = rest[..k].to_vec();
-            chosen.sort_unstable();
-            for (r, i) in chosen.into_iter().enumerate() {
-                out.insert(i, format!("random #{}", r + 1));
+            chosen.sort_unstable_by_key(|&(i, _)| i);
+            for (r, (i, mean)) in chosen.into_iter().enumerate() {
+                out.insert(i, Why::Random { rank: r + 1, mean });
             }
         }
     }
-    out
+    (out, excluded)
 }

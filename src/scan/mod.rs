@@ -117,6 +117,8 @@ pub struct ScanOptions {
     pub seed: u64,
     pub bins: BinOptions,
     pub review: ReviewChoice,
+    /// Leave pairs with data-quality flags out of the review recording.
+    pub review_exclude_flagged: bool,
     /// Write into a non-empty directory, replacing cf-scan's files there.
     pub force: bool,
 }

@@ -16,6 +16,7 @@ use crate::histogram::HistogramSet;
 use crate::intensity::table::PairScores;
 use crate::intensity::{Scorer, Which};
 use crate::model::GmrModel;
+use crate::pairs::quality::{self, Flag};
 use crate::pairs::{frame_groups, read_frame_group};
 use crate::sample::has_next;
 use crate::{Error, Result};
@@ -31,6 +32,8 @@ pub struct Scored {
     pub scores: PairScores,
     /// Whether each scored frame has a next sample one period later (needed by the subsets).
     pub eligible: Vec<bool>,
+    /// The pair's data-quality flags (under the default bounds).
+    pub flags: Vec<Flag>,
 }
 
 /// Scores of ground-truth frames (synthetic recordings only), by the follower's mode over the
@@ -177,6 +180,7 @@ pub fn summarise(
                 part.scored.push(Scored {
                     scores: s,
                     eligible,
+                    flags: quality::flags(p, &quality::Bounds::default()),
                 });
             }
             part.group = Some((0, gi));

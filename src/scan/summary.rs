@@ -7,12 +7,13 @@ use serde_json::{Value, json};
 
 use crate::model::{GmrModel, Trial};
 use crate::pairs::ExtractionSummary;
-use crate::report::review::path_safe;
+use crate::pairs::quality::{Bounds, Severity};
+use crate::report::review::{Why, path_safe};
 use crate::sample::{Kind, Per};
 use crate::stats;
 
 use super::findings::Findings;
-use super::partial::Partial;
+use super::partial::{Partial, Scored};
 use super::read::Outcome;
 use super::{BinOptions, ScanOptions};
 
@@ -129,6 +130,33 @@ fn histograms_json(part: &Partial, b: &BinOptions) -> Value {
     })
 }
 
+/// The data-quality flags of every pair: the bounds, counts by severity and check, and the
+/// flagged pairs with their flags.
+fn quality_json(scored: &[&Scored]) -> Value {
+    let mut by_kind: BTreeMap<String, usize> = BTreeMap::new();
+    let (mut implausible, mut emergency) = (0usize, 0usize);
+    let mut pairs = Vec::new();
+    for s in scored.iter().filter(|s| !s.flags.is_empty()) {
+        for fl in &s.flags {
+            *by_kind.entry(fl.key()).or_default() += 1;
+        }
+        match s.flags.iter().map(|f| f.severity).min() {
+            Some(Severity::Implausible) => implausible += 1,
+            Some(Severity::Emergency) => emergency += 1,
+            None => {}
+        }
+        pairs.push(json!({"pair_id": s.scores.pair_id, "flags": s.flags}));
+    }
+    json!({
+        "bounds": Bounds::default(),
+        "pairs_flagged": pairs.len(),
+        "pairs_implausible": implausible,
+        "pairs_emergency_only": emergency,
+        "flags_by_severity_check_who": by_kind,
+        "flagged_pairs": pairs,
+    })
+}
+
 /// The summary of a scan, up to the review (stage timings and the file list come last).
 pub fn summary_json(
     part: &Partial,
@@ -138,13 +166,22 @@ pub fn summary_json(
     opts: &ScanOptions,
 ) -> Value {
     let scored: Vec<_> = part.scored().collect();
-    let mut review_ids: Vec<(usize, &String)> = f.review.iter().map(|(i, r)| (*i, r)).collect();
-    review_ids.sort_unstable();
+    // In the recording's tab order.
+    let mut review_ids: Vec<(usize, &Why)> = f.review.iter().map(|(i, r)| (*i, r)).collect();
+    review_ids.sort_unstable_by_key(|(i, r)| (r.order(), *i));
     let review_ids: Vec<Value> = review_ids
         .iter()
         .map(|(i, r)| {
-            let id = &scored[*i].scores.pair_id;
-            json!({"pair_id": id, "entity": format!("pairs/{}", path_safe(id)), "reason": r})
+            let s = scored[*i];
+            let id = &s.scores.pair_id;
+            json!({
+                "pair_id": id,
+                "entity": format!("pairs/{}", path_safe(id)),
+                "tab": r.tag(),
+                "reason": r.describe(),
+                "mean_score": r.mean(),
+                "flags": s.flags,
+            })
         })
         .collect();
     let (n_pairs, n_frames) = part.counts();
@@ -212,8 +249,10 @@ pub fn summary_json(
             "subsets": subsets_json(f, subset_rows, opts),
         },
         "groundtruth_auc": auc(f),
+        "quality": quality_json(&scored),
         "review": {
             "pairs": f.review.len(),
+            "excluded_flagged": f.review_excluded,
             "entity_root": "pairs/<pair id with characters other than letters, digits, - and _ as _>",
             "pair_ids": review_ids,
         },

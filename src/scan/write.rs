@@ -107,7 +107,7 @@ pub fn write_subsets_and_review(
                     w.write(&rows.take_batch())?;
                 }
             }
-            if let Some(reason) = f.review.get(&pi) {
+            if let Some(why) = f.review.get(&pi) {
                 let marks = f
                     .specs
                     .iter()
@@ -115,6 +115,7 @@ pub fn write_subsets_and_review(
                     .map(|(si, sp)| Marks {
                         subset: sp.stem(),
                         kind: sp.kind,
+                        pct: sp.pct,
                         samples: f.selections[si][pi]
                             .rows
                             .iter()
@@ -128,9 +129,10 @@ pub fn write_subsets_and_review(
                     scored: &s.scores.sample,
                     js: &s.scores.js,
                     w2: &s.scores.w2,
-                    reason: reason.clone(),
+                    why: *why,
                     by: opts.by.name(),
                     marks,
+                    flags: &s.flags,
                 })?;
             }
             pi += 1;
