@@ -124,14 +124,6 @@ impl View {
         self.prop("PlotLegend", &bp::PlotLegend::new().with_visible(false))
     }
 
-    /// Shows the plot legend in a corner (time series).
-    pub fn legend_at(self, corner: bpc::Corner2D) -> Self {
-        self.prop(
-            "PlotLegend",
-            &bp::PlotLegend::new().with_visible(true).with_corner(corner),
-        )
-    }
-
     /// The x axis of a time series shows `[lo_s, hi_s]` of a duration timeline, s.
     pub fn time_axis_range(self, lo_s: f64, hi_s: f64) -> Self {
         let ns = |s: f64| TimeInt((s * 1e9).round() as i64);

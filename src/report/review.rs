@@ -29,7 +29,6 @@
 use std::path::Path;
 
 use rerun::components::MarkerShape;
-use rerun::external::re_sdk_types::blueprint::components::Corner2D;
 
 use crate::io::blueprint::{Container, Layout, Part, TimePanel, View};
 use crate::io::rrd::RrdFile;
@@ -600,8 +599,29 @@ fn set_secs(rec: &rerun::RecordingStream, timeline: &'static str, secs: f64) {
 fn info_markdown(r: &ReviewPair, peak: Option<(usize, f64)>) -> String {
     let s = &r.pair.samples;
     let by = r.by;
+    let mut key = String::from(
+        "**key**: blue follower, orange leader; `pair_time` 0 = the most intense frame",
+    );
+    for kind in Kind::ALL {
+        if let Some(m) = r.tightest(kind) {
+            let (shape, what) = match kind {
+                Kind::Interactive => ("▲ red", format!("top {} %", fmt_pct(m.pct))),
+                Kind::NonInteractive => ("▼ blue", format!("bottom {} %", fmt_pct(m.pct))),
+                Kind::Random => ("● grey", format!("random {} %", fmt_pct(2.0 * m.pct))),
+            };
+            let line = if m.threshold.is_some() {
+                " (line: threshold)"
+            } else {
+                ""
+            };
+            key.push_str(&format!("; {by} {shape}: {what}{line}"));
+        }
+    }
+    if !r.flags.is_empty() {
+        key.push_str("; ✕ black: data-quality flag");
+    }
     let mut md = format!(
-        "# {}\n\n- reviewed: {}\n- source: `{}`\n- recording: {}\n- follower id: {}, leader id: {}\n- {} samples, {:.1} s; {} scored frames\n",
+        "{key}\n\n# {}\n\n- reviewed: {}\n- source: `{}`\n- recording: {}\n- follower id: {}, leader id: {}\n- {} samples, {:.1} s; {} scored frames\n",
         r.pair.pair_id,
         r.why.describe(),
         r.pair.source,
@@ -702,12 +722,12 @@ fn pair_tab(r: &ReviewPair, base: &str, t0: f64) -> Container {
     let by = r.by;
     let other = if by == "w2" { "js" } else { "w2" };
     let unit = |score: &str| if score == "w2" { "m/s²" } else { "nats" };
-    let flagged = if r.flags.is_empty() { "" } else { ", ✕ flag" };
+    // Legends off: the titles and the key at the top of the info panel say what is drawn.
     let by_plot = ts(
-        format!("{by} [{}] (sampling score)", unit(by)),
+        format!("{by} [{}], sampling score", unit(by)),
         format!("/{base}/{by}"),
     )
-    .legend_at(Corner2D::LeftTop);
+    .no_legend();
     let other_plot = ts(
         format!("{other} [{}]", unit(other)),
         format!("/{base}/{other}"),
@@ -719,21 +739,15 @@ fn pair_tab(r: &ReviewPair, base: &str, t0: f64) -> Container {
             Container::new(
                 Layout::Horizontal,
                 vec![
-                    ts(
-                        "speed [m/s]: follower blue, leader orange".into(),
-                        format!("/{base}/speed"),
-                    )
-                    .no_legend()
-                    .into(),
-                    ts(format!("gap [m]{flagged}"), format!("/{base}/gap"))
+                    ts("speed [m/s]".into(), format!("/{base}/speed"))
                         .no_legend()
                         .into(),
-                    ts(
-                        format!("acceleration [m/s²]: follower blue, leader orange{flagged}"),
-                        format!("/{base}/accel"),
-                    )
-                    .no_legend()
-                    .into(),
+                    ts("gap [m]".into(), format!("/{base}/gap"))
+                        .no_legend()
+                        .into(),
+                    ts("acceleration [m/s²]".into(), format!("/{base}/accel"))
+                        .no_legend()
+                        .into(),
                 ],
             )
             .into(),
