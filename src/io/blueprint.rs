@@ -10,7 +10,9 @@
 use rerun::external::re_log_types::{BlueprintActivationCommand, RecordingId, StoreId};
 use rerun::external::re_sdk_types::blueprint::archetypes as bp;
 use rerun::external::re_sdk_types::blueprint::components as bpc;
-use rerun::external::re_sdk_types::datatypes::{TimeInt, TimeRange, TimeRangeBoundary};
+use rerun::external::re_sdk_types::datatypes::{
+    TimeInt, TimeRange, TimeRangeBoundary, VisibleTimeRange,
+};
 use rerun::external::re_sdk_types::{AsComponents, SerializedComponentBatch};
 use rerun::log::LogMsg;
 use rerun::{RecordingStream, RecordingStreamBuilder, RecordingStreamResult};
@@ -119,14 +121,29 @@ impl View {
         self
     }
 
-    /// Hides the plot legend (time series).
+    /// Hides the plot legend (time series, bar chart).
     pub fn no_legend(self) -> Self {
         self.prop("PlotLegend", &bp::PlotLegend::new().with_visible(false))
     }
 
+    /// The view shows the data of `[lo_s, hi_s]` on the duration timeline `timeline` (s)
+    /// whatever the time cursor, instead of the latest data at the cursor.
+    pub fn visible_range(self, timeline: &str, lo_s: f64, hi_s: f64) -> Self {
+        let range = VisibleTimeRange {
+            timeline: timeline.into(),
+            range: TimeRange {
+                start: TimeRangeBoundary::Absolute(ns(lo_s)),
+                end: TimeRangeBoundary::Absolute(ns(hi_s)),
+            },
+        };
+        self.prop(
+            "VisibleTimeRanges",
+            &bp::VisibleTimeRanges::new([bpc::VisibleTimeRange(range)]),
+        )
+    }
+
     /// The x axis of a time series shows `[lo_s, hi_s]` of a duration timeline, s.
     pub fn time_axis_range(self, lo_s: f64, hi_s: f64) -> Self {
-        let ns = |s: f64| TimeInt((s * 1e9).round() as i64);
         let range = TimeRange {
             start: TimeRangeBoundary::Absolute(ns(lo_s)),
             end: TimeRangeBoundary::Absolute(ns(hi_s)),
@@ -136,6 +153,11 @@ impl View {
             &bp::TimeAxis::new().with_view_range(bpc::TimeRange(range)),
         )
     }
+}
+
+/// Seconds as a duration time, ns.
+fn ns(s: f64) -> TimeInt {
+    TimeInt((s * 1e9).round() as i64)
 }
 
 /// The time panel's state when the recording opens.

@@ -556,6 +556,7 @@ impl ReviewWriter {
                     format!("frames per bin of {} [{}]", h.score, h.unit),
                     format!("/{path}"),
                 )
+                .no_legend()
                 .into(),
             );
         }
@@ -618,7 +619,7 @@ fn info_markdown(r: &ReviewPair, peak: Option<(usize, f64)>) -> String {
         }
     }
     if !r.flags.is_empty() {
-        key.push_str("; ✕ black: data-quality flag");
+        key.push_str("; × black: data-quality flag");
     }
     let mut md = format!(
         "{key}\n\n# {}\n\n- reviewed: {}\n- source: `{}`\n- recording: {}\n- follower id: {}, leader id: {}\n- {} samples, {:.1} s; {} scored frames\n",
@@ -679,11 +680,11 @@ fn index_line(r: &ReviewPair, base: &str, peak: Option<(usize, f64)>) -> String 
     let worst = r.flags.iter().map(|f| f.severity).min();
     let flags = match worst {
         None => String::new(),
-        Some(Severity::Implausible) => format!("⚠ {} implausible", r.flags.len()),
-        Some(Severity::Emergency) => format!("⚠ {} emergency", r.flags.len()),
+        Some(Severity::Implausible) => "⚠ implausible".to_string(),
+        Some(Severity::Emergency) => "⚠ emergency".to_string(),
     };
     format!(
-        "| {} | `{}` | {:.4} | {peak} | {:.0} | {} | {} | {flags} | `{base}` |",
+        "| {} | `{}` | {:.4} | {flags} | {peak} | {:.0} | {} | {} | `{base}` |",
         r.why.tag(),
         r.pair.pair_id,
         r.why.mean(),
@@ -697,7 +698,7 @@ fn index_line(r: &ReviewPair, base: &str, peak: Option<(usize, f64)>) -> String 
 fn index_markdown(reviewed: &[Reviewed]) -> String {
     let by_hint = "#N: N-th most interactive by mean score; RN: N-th random pair";
     let mut md = format!(
-        "# reviewed pairs\n\n{} pairs, in tab order ({by_hint}). Peak: the most intense frame (at `pair_time` = 0 in the pair's tab; time on `recording_time`). ⚠: data-quality flags (see the pair's info).\n\n| tab | pair | mean score | peak | duration [s] | v_foll [m/s] | v_lead [m/s] | flags | entity |\n|---|---|---|---|---|---|---|---|---|\n",
+        "# reviewed pairs\n\n{} pairs, in tab order ({by_hint}). Peak: the most intense frame (at `pair_time` = 0 in the pair's tab; time on `recording_time`). ⚠: data-quality flags (see the pair's info).\n\n| tab | pair | mean score | flags | peak | duration [s] | v_foll [m/s] | v_lead [m/s] | entity |\n|---|---|---|---|---|---|---|---|---|\n",
         reviewed.len()
     );
     for r in reviewed {
@@ -760,7 +761,25 @@ fn pair_tab(r: &ReviewPair, base: &str, t0: f64) -> Container {
                 ],
             )
             .into(),
-            View::spatial_2d("top-down, follower frame [m]", format!("/{base}/topdown")).into(),
+            Container::new(
+                Layout::Horizontal,
+                vec![
+                    // The viewer opens at the first time it loads, not at pair_time 0, so the
+                    // intense moment gets a view of its own.
+                    View::spatial_2d(
+                        "top-down at the most intense frame (pair_time 0 s), follower frame [m]",
+                        format!("/{base}/topdown"),
+                    )
+                    .visible_range("pair_time", 0.0, 0.0)
+                    .into(),
+                    View::spatial_2d(
+                        "top-down at the time cursor, follower frame [m]",
+                        format!("/{base}/topdown"),
+                    )
+                    .into(),
+                ],
+            )
+            .into(),
         ],
     )
     .named(r.tab_name())
