@@ -394,3 +394,155 @@ fn a_failed_scan_leaves_nothing() {
     assert!(!o.status.success());
     assert!(common::listing(&out).is_empty());
 }
+
+/// Data-quality flags reach `summary.json`, the review is in rank order, and
+/// `--review-exclude-flagged` leaves the flagged pairs out: on generated pairs with two defects
+/// put in by hand (a leader speed that jumps while the gap does not follow, and a leader
+/// acceleration column at −6.5 m/s²).
+#[test]
+fn review_ranks_pairs_and_flags_defects() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = synth_dir(tmp.path(), 2.0, 11);
+    let model = tmp.path().join("model.json");
+    common::fit_small_model(&data, &model, 3);
+    let frames = tmp.path().join("frames.parquet");
+    let o = cf_scan(&[
+        "pairs",
+        data.to_str().unwrap(),
+        "--out",
+        frames.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut pairs = read_frames(&frames).unwrap();
+    let clean = |p: &Pair| cf_scan::pairs::quality::flags(p, &Default::default()).is_empty();
+    let mut picks = pairs
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.samples.len() > 150 && clean(p))
+        .map(|(i, _)| i);
+    let (jump, brake) = (picks.next().unwrap(), picks.next().unwrap());
+    // From sample 100 on the leader's speed reads 10 m/s lower; gap and a_lead unchanged.
+    let s = &mut pairs[jump].samples;
+    for i in 100..s.len() {
+        s.v_lead[i] -= 10.0;
+        s.dv[i] += 10.0;
+    }
+    // Four samples of a_lead at −6.5 m/s².
+    let s = &mut pairs[brake].samples;
+    for i in 120..124 {
+        s.a_lead[i] = Some(-6.5);
+    }
+    let (jump_id, brake_id) = (pairs[jump].pair_id.clone(), pairs[brake].pair_id.clone());
+    let edited = tmp.path().join("edited.parquet");
+    let mut fw = cf_scan::pairs::FrameWriter::create(&edited).unwrap();
+    fw.write(&pairs).unwrap();
+    fw.finish().unwrap();
+
+    let scan = |out: &Path, extra: &[&str]| -> serde_json::Value {
+        let mut args = vec![
+            "scan",
+            edited.to_str().unwrap(),
+            "--model",
+            model.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ];
+        args.extend_from_slice(extra);
+        let o = cf_scan(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap()
+    };
+    let all = scan(&tmp.path().join("all"), &["--review", "all"]);
+    let q = &all["quality"];
+    assert_eq!(q["bounds"]["friction_mps2"], 9.80665);
+    let flagged = q["flagged_pairs"].as_array().unwrap();
+    let flags_of = |id: &str| -> Vec<String> {
+        flagged
+            .iter()
+            .filter(|p| p["pair_id"] == id)
+            .flat_map(|p| p["flags"].as_array().unwrap().clone())
+            .map(|f| {
+                format!(
+                    "{}/{}/{}",
+                    f["severity"].as_str().unwrap(),
+                    f["check"].as_str().unwrap(),
+                    f["who"].as_str().unwrap()
+                )
+            })
+            .collect()
+    };
+    let j = flags_of(&jump_id);
+    assert!(
+        j.contains(&"implausible/speed_step/leader".to_string()),
+        "{j:?}"
+    );
+    assert!(
+        j.contains(&"implausible/kinematics/pair".to_string()),
+        "{j:?}"
+    );
+    assert_eq!(
+        flags_of(&brake_id),
+        vec!["emergency/accel/leader".to_string()]
+    );
+    let brake_flag = flagged
+        .iter()
+        .find(|p| p["pair_id"] == brake_id.as_str())
+        .unwrap()["flags"][0]
+        .clone();
+    assert_eq!(brake_flag["samples"], 4);
+    assert_eq!(brake_flag["worst"], -6.5);
+    assert_eq!(q["pairs_flagged"].as_u64().unwrap() as usize, flagged.len());
+
+    // --review all: every scored pair, ranked by mean score, tags 1..n.
+    let reviewed = all["review"]["pair_ids"].as_array().unwrap();
+    assert!(reviewed.len() > 10);
+    let means: Vec<f64> = reviewed
+        .iter()
+        .map(|r| r["mean_score"].as_f64().unwrap())
+        .collect();
+    assert!(means.windows(2).all(|w| w[0] >= w[1]), "{means:?}");
+    for (i, r) in reviewed.iter().enumerate() {
+        assert_eq!(r["tab"], format!("{}", i + 1));
+    }
+    let in_review = |v: &serde_json::Value, id: &str| {
+        v["review"]["pair_ids"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|r| r["pair_id"] == id)
+    };
+    assert!(in_review(&all, &jump_id) && in_review(&all, &brake_id));
+    assert_eq!(all["review"]["excluded_flagged"], 0);
+
+    // Excluding flagged pairs: none of them is reviewed, and they are counted.
+    let ex = scan(
+        &tmp.path().join("ex"),
+        &["--review", "all", "--review-exclude-flagged"],
+    );
+    for p in flagged {
+        assert!(!in_review(&ex, p["pair_id"].as_str().unwrap()));
+    }
+    assert_eq!(
+        ex["review"]["excluded_flagged"].as_u64().unwrap() as usize,
+        flagged.len()
+    );
+    assert_eq!(
+        ex["review"]["pairs"].as_u64().unwrap() as usize + flagged.len(),
+        reviewed.len()
+    );
+    // Top and random: ranks first, then the random ones.
+    let tr = scan(&tmp.path().join("tr"), &["--review", "3"]);
+    let tags: Vec<&str> = tr["review"]["pair_ids"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["tab"].as_str().unwrap())
+        .collect();
+    assert_eq!(tags, ["#1", "#2", "#3", "R1", "R2", "R3"]);
+    assert_eq!(
+        tr["review"]["pair_ids"][0]["pair_id"],
+        reviewed[0]["pair_id"]
+    );
+}
