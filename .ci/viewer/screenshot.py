@@ -175,8 +175,8 @@ def is_active_bg(px) -> bool:
 
 
 def tab_segments(img):
-    """Tabs visible in the tab bar, left to right: dicts x0, x1, active. The scroll
-    arrows (a few px wide) are left out."""
+    """Tabs visible in the tab bar, left to right (dicts x0, x1, active), the bar's
+    geometry and the x where titles are cut off at the right."""
     y_top, bx0, bx1 = layout(img)
     bg = img[y_top + 2, bx0:bx1]
     band = img[y_top + 6 : y_top + 20, bx0:bx1]
@@ -193,12 +193,13 @@ def tab_segments(img):
             if gap >= 10:  # word gaps inside a title are ~4 px, gaps between tabs ~16
                 runs.append((start, last + 1))
                 start = None
-    segs = []
-    for a, b in runs:
-        if b - a < 14:  # the ◂ / ▸ scroll buttons
-            continue
-        segs.append({"x0": bx0 + a, "x1": bx0 + b, "active": sum(active[a:b]) > (b - a) / 2})
-    return segs, (y_top, bx0, bx1)
+    segs = [{"x0": bx0 + a, "x1": bx0 + b, "active": sum(active[a:b]) > (b - a) / 2}
+            for a, b in runs if b - a >= 30]  # an icon and a title; buttons are narrower
+    # The titles scroll in an area that ends before the buttons on the right of the
+    # bar (the ▸ scroll button; ?, eye and maximize when a tab holds a single view).
+    right = [bx0 + a for a, b in runs if b - a < 30 and (not segs or bx0 + a > segs[-1]["x1"])]
+    clip = (min(right) - 18) if right else bx1
+    return segs, (y_top, bx0, bx1), clip
 
 
 def viewport_box(img):
@@ -240,6 +241,8 @@ class Run:
         self.profile = None
         self.console = []
         self.cdp = None
+        self.bar_scrolled = False
+        self.mouse_at = None
         self.m = {"rrd": str(args.rrd), "timings_s": {}, "shots": {}, "problems": [], "warnings": []}
 
     def el(self) -> float:
@@ -414,9 +417,15 @@ class Run:
         except Exception as e:  # noqa: BLE001
             return {"error": str(e)[:200]}
 
+    def move_mouse(self, x: int, y: int) -> None:
+        """Move the pointer only if it is elsewhere: each move makes egui draw a frame."""
+        if self.mouse_at != (x, y):
+            self.page.mouse.move(x, y)
+            self.mouse_at = (x, y)
+
     def shot(self, top: int | None = None):
         """A screenshot (of the top `top` rows only, if given) as (png, array)."""
-        self.page.mouse.move(WIDTH // 2, 8)  # no hover highlight in the tab bar
+        self.move_mouse(WIDTH // 2, 8)  # no hover highlight in the tab bar
         clip = {"x": 0, "y": 0, "width": WIDTH, "height": top} if top else None
         png = self.page.screenshot(timeout=60_000, clip=clip)
         return png, load_rgb(png)
@@ -478,60 +487,88 @@ class Run:
             self.m["problems"].append(
                 f"{name}: no data visible: {total} data-colour pixels < --min-pixels {self.args.min_pixels}")
 
-    def active_tab(self, timeout: float = 15.0):
-        """Poll until the screen shows an active tab: (segs, index of the active one)."""
-        until = time.monotonic() + timeout
-        while True:
-            _, img = self.shot(top=BAR_ROWS)
-            segs, geo = tab_segments(img)
-            act = [i for i, s in enumerate(segs) if s["active"]]
-            if act or time.monotonic() > until:
-                return segs, geo, (act[0] if act else None)
-            time.sleep(0.5)
+    def bar(self):
+        """(tabs, (y_top, x0, x1), clip) of the tab bar as the screen shows it now."""
+        _, img = self.shot(top=BAR_ROWS)
+        return tab_segments(img)
+
+    def bar_until(self, done, timeout: float = 30.0):
+        """Poll the tab bar until done(tabs) holds and two polls in a row agree (egui
+        scrolls smoothly, over frames that take a while here). None at the timeout."""
+        until, prev = time.monotonic() + timeout, None
+        while time.monotonic() < until:
+            time.sleep(0.4)
+            tabs = self.bar()[0]
+            if done(tabs) and tabs == prev:
+                return tabs
+            prev = tabs
+        return None
 
     def click_tab(self, n: int) -> None:
         """Make the Nth tab (1-based) of the viewport's tab bar active by clicking its
         title. Tabs beyond the bar's width are brought into view with a horizontal
-        mouse wheel over the bar; they are counted from the tab last clicked, which is
+        mouse wheel over the bar; they are counted from the tab clicked last, which is
         the active one (white, or selection-blue, background)."""
-        _, img = self.shot(top=BAR_ROWS)
-        segs, (y_top, bx0, bx1) = tab_segments(img)
-        if not segs:
+        tabs, (y_top, bx0, bx1), clip = self.bar()
+        if not tabs:
             raise CheckFailed("no tab bar found in the viewport")
         y = y_top + 12
-        clip = bx1 - 36  # a title ending past this may be cut by the ▸ scroll button
-        base = 1  # the tab number of segs[0]: the bar starts unscrolled
+        if self.bar_scrolled:  # back to the start of the bar, where the count begins
+            self.move_mouse((bx0 + bx1) // 2, y)
+            self.page.mouse.wheel(-100_000, 0)
+            tabs = self.bar_until(lambda t: bool(t)) or tabs
+            self.bar_scrolled = False
+        base = 1  # the tab number of tabs[0]: the bar starts unscrolled
         for _ in range(100):
             idx = n - base
             if idx < 0:
                 raise CheckFailed(f"tab {n}: lost count of the tabs while scrolling")
-            if idx < len(segs) and (segs[idx]["x1"] < clip or segs[idx]["x1"] - segs[idx]["x0"] > 60):
-                s = segs[idx]
-                x = (s["x0"] + min(s["x1"], clip)) // 2
+            whole = [i for i, t in enumerate(tabs) if t["x1"] < clip - 8]  # not cut at the right
+            if idx < len(tabs) and (idx in whole or tabs[idx]["x1"] - tabs[idx]["x0"] > 60):
+                t = tabs[idx]
+                x = (t["x0"] + min(t["x1"], clip)) // 2
                 self.page.mouse.click(x, y)
-                segs2, _, a = self.active_tab()
-                if a is None or not (segs2[a]["x0"] - 4 <= x <= segs2[a]["x1"] + 4):
+                self.mouse_at = (x, y)
+                got = self.bar_until(lambda ts: any(q["active"] and q["x0"] - 4 <= x <= q["x1"] + 4 for q in ts))
+                if got is None:
                     raise CheckFailed(f"clicked tab {n} at x={x} but it did not become the active tab")
                 log(f"  tab {n}: clicked its title at ({x}, {y})")
                 return
-            full = [i for i, s in enumerate(segs) if s["x1"] < clip]
-            if not full:
+            if len(whole) == len(tabs) and not self.bar_scrolled and clip >= bx1 - 8:
+                raise CheckFailed(f"tab {n} does not exist: the viewport has {len(tabs)} tabs")
+            if not whole:
                 raise CheckFailed(f"tab {n}: no whole tab title in the tab bar")
-            anchor = full[-1]
+            anchor = whole[-1]
             anchor_n = base + anchor
-            a = segs[anchor]
-            self.page.mouse.click((a["x0"] + a["x1"]) // 2, y)  # the anchor becomes active
-            self.active_tab()
-            self.page.mouse.move((bx0 + bx1) // 2, y)
-            self.page.mouse.wheel(max(40, a["x0"] - bx0 - 30), 0)
-            time.sleep(0.5)
-            segs, _, act = self.active_tab()
-            if act is None:
-                raise CheckFailed(f"tab {n}: the active tab scrolled out of sight")
-            new_base = anchor_n - act
-            if new_base == base:  # the bar did not scroll: it ends here
-                raise CheckFailed(f"tab {n} does not exist: the viewport has {base + len(segs) - 1} tabs")
-            base = new_base
+            a = tabs[anchor]
+            ax = (a["x0"] + a["x1"]) // 2
+            self.page.mouse.click(ax, y)  # the anchor becomes the active tab
+            self.mouse_at = (ax, y)
+            if self.bar_until(lambda ts: any(q["active"] and q["x0"] - 4 <= ax <= q["x1"] + 4 for q in ts)) is None:
+                raise CheckFailed(f"tab {n}: clicked tab {anchor_n} at x={ax} but it did not become active")
+            # Wheel the bar until the anchor is near its left end. egui scrolls less
+            # than asked and over several (slow) frames: wheel again what is left.
+            ax0, moved = a["x0"], None
+            for _ in range(8):
+                self.move_mouse((bx0 + bx1) // 2, y)
+                self.page.mouse.wheel(max(40, ax0 - bx0 - 30), 0)
+                self.bar_scrolled = True
+                got = self.bar_until(lambda ts, ax0=ax0: any(q["active"] and q["x0"] < ax0 - 10 for q in ts),
+                                     timeout=15)
+                if got is None:
+                    break  # did not move: the end of the bar
+                moved = got
+                ax0 = [q["x0"] for q in got if q["active"]][0]
+                if ax0 < bx0 + 250:
+                    break
+            if moved is None:
+                raise CheckFailed(f"tab {n} does not exist: the viewport has {base + len(tabs) - 1} tabs")
+            tabs = moved
+            act = [i for i, t in enumerate(tabs) if t["active"]][0]
+            if self.args.verbose:
+                log(f"  tab {n}: tab {anchor_n} was at {a['x0']}..{a['x1']}; after the wheel: "
+                    + " ".join(f"{q['x0']}..{q['x1']}{'*' if q['active'] else ''}" for q in tabs))
+            base = anchor_n - act
         raise CheckFailed(f"tab {n}: gave up scrolling the tab bar")
 
     def run(self) -> None:
