@@ -38,6 +38,9 @@ import urllib.parse
 from pathlib import Path
 
 WIDTH, HEIGHT = 1600, 1000
+# While a tab is looked for, the page is this wide (and low): the bar then shows ~30
+# tabs. SwiftShader's largest WebGL canvas is 8192 px.
+WIDE_W, WIDE_H = 8000, 300
 BAR_ROWS = 120  # the top rows of the screen that hold the viewport's tab bar
 IDLE = 0.05  # script seconds per second below which the viewer counts as idle
 
@@ -426,7 +429,7 @@ class Run:
     def shot(self, top: int | None = None):
         """A screenshot (of the top `top` rows only, if given) as (png, array)."""
         self.move_mouse(WIDTH // 2, 8)  # no hover highlight in the tab bar
-        clip = {"x": 0, "y": 0, "width": WIDTH, "height": top} if top else None
+        clip = {"x": 0, "y": 0, "width": self.page.viewport_size["width"], "height": top} if top else None
         png = self.page.screenshot(timeout=60_000, clip=clip)
         return png, load_rgb(png)
 
@@ -506,12 +509,24 @@ class Run:
 
     def click_tab(self, n: int) -> None:
         """Make the Nth tab (1-based) of the viewport's tab bar active by clicking its
-        title. Tabs beyond the bar's width are brought into view with a horizontal
-        mouse wheel over the bar; they are counted from the tab clicked last, which is
-        the active one (white, or selection-blue, background)."""
+        title. For that the page is made WIDE_W px wide for a moment, so that the bar
+        shows some 30 tabs at once; tabs beyond those are brought into view with a
+        horizontal mouse wheel over the bar and counted from the tab clicked last, the
+        active one (white, or selection-blue, background). Then back to WIDTH x HEIGHT."""
+        self.page.set_viewport_size({"width": WIDE_W, "height": WIDE_H})
+        try:
+            tabs = self.bar_until(lambda t: bool(t) and t[-1]["x1"] > WIDTH, timeout=60)
+            if tabs is None:
+                tabs = self.bar()[0]
+                if not tabs:
+                    raise CheckFailed("no tab bar found in the viewport")
+            self.pick_tab(n)
+        finally:
+            self.page.set_viewport_size({"width": WIDTH, "height": HEIGHT})
+            self.mouse_at = None
+
+    def pick_tab(self, n: int) -> None:
         tabs, (y_top, bx0, bx1), clip = self.bar()
-        if not tabs:
-            raise CheckFailed("no tab bar found in the viewport")
         y = y_top + 12
         if self.bar_scrolled:  # back to the start of the bar, where the count begins
             self.move_mouse((bx0 + bx1) // 2, y)
@@ -519,7 +534,7 @@ class Run:
             tabs = self.bar_until(lambda t: bool(t)) or tabs
             self.bar_scrolled = False
         base = 1  # the tab number of tabs[0]: the bar starts unscrolled
-        for _ in range(100):
+        for _ in range(50):
             idx = n - base
             if idx < 0:
                 raise CheckFailed(f"tab {n}: lost count of the tabs while scrolling")
@@ -529,10 +544,11 @@ class Run:
                 x = (t["x0"] + min(t["x1"], clip)) // 2
                 self.page.mouse.click(x, y)
                 self.mouse_at = (x, y)
-                got = self.bar_until(lambda ts: any(q["active"] and q["x0"] - 4 <= x <= q["x1"] + 4 for q in ts))
+                got = self.bar_until(lambda ts: any(q["active"] and q["x0"] - 4 <= x <= q["x1"] + 4 for q in ts),
+                                     timeout=60)
                 if got is None:
                     raise CheckFailed(f"clicked tab {n} at x={x} but it did not become the active tab")
-                log(f"  tab {n}: clicked its title at ({x}, {y})")
+                log(f"  tab {n}: clicked its title at ({x}, {y}) in a {WIDE_W} px wide page")
                 return
             if len(whole) == len(tabs) and not self.bar_scrolled and clip >= bx1 - 8:
                 raise CheckFailed(f"tab {n} does not exist: the viewport has {len(tabs)} tabs")
@@ -544,7 +560,8 @@ class Run:
             ax = (a["x0"] + a["x1"]) // 2
             self.page.mouse.click(ax, y)  # the anchor becomes the active tab
             self.mouse_at = (ax, y)
-            if self.bar_until(lambda ts: any(q["active"] and q["x0"] - 4 <= ax <= q["x1"] + 4 for q in ts)) is None:
+            if self.bar_until(lambda ts: any(q["active"] and q["x0"] - 4 <= ax <= q["x1"] + 4 for q in ts),
+                              timeout=60) is None:
                 raise CheckFailed(f"tab {n}: clicked tab {anchor_n} at x={ax} but it did not become active")
             # Wheel the bar until the anchor is near its left end. egui scrolls less
             # than asked and over several (slow) frames: wheel again what is left.
@@ -554,7 +571,7 @@ class Run:
                 self.page.mouse.wheel(max(40, ax0 - bx0 - 30), 0)
                 self.bar_scrolled = True
                 got = self.bar_until(lambda ts, ax0=ax0: any(q["active"] and q["x0"] < ax0 - 10 for q in ts),
-                                     timeout=15)
+                                     timeout=20)
                 if got is None:
                     break  # did not move: the end of the bar
                 moved = got
