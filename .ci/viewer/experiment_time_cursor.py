@@ -8,7 +8,8 @@ Writes one tiny .rrd per blueprint variant (timeline `t`, a duration, with data 
 each in the real web viewer with screenshot.py's machinery and prints the viewer's
 time cursor, play state and time range once it has loaded (OUTDIR/VARIANT.png).
 Variant `links` has a markdown TextDocument with links to entities: each link is
-clicked and what got selected, and the cursor, is recorded (OUTDIR/links-K.png).
+clicked and what the viewer opened (its "Opening URL" debug line), and the cursor,
+are recorded (OUTDIR/links/links-K.png shows the selection panel).
 """
 
 from __future__ import annotations
@@ -114,32 +115,35 @@ class Exp(S.Run):
             self.m["later_state"] = self.state()
 
     def click_links(self) -> None:
+        """Click each line of the markdown list. rerun draws links like the text around
+        them (underlined on hover), so the lines are found as rows of dark text. The
+        first click into a view selects the view: the heading is clicked first."""
         _, img = self.shot()
-        # egui draws hyperlinks blue; the list items are one per line in the left view
         y0, x0, x1 = S.viewport_box(img)
-        reg = img[y0:, x0 : x0 + (x1 - x0) // 3]
-        blue = (reg[..., 2] > 150) & (reg[..., 0] < 120) & (reg[..., 2] - reg[..., 0] > 80)
-        rows = np.where(blue.sum(axis=1) > 3)[0]
+        reg = img[y0 : y0 + 400, x0 : x0 + 300]
+        ink = (reg.mean(axis=2) < 120).sum(axis=1) > 2
         lines, start = [], None
-        for i, r in enumerate(rows):
-            if start is None:
-                start = r
-            if i + 1 == len(rows) or rows[i + 1] > r + 2:
-                lines.append((start, r))
+        for i, v in enumerate(list(ink) + [False]):
+            if v and start is None:
+                start = i
+            elif not v and start is not None:
+                lines.append((start, i - 1))
                 start = None
         self.m["links"] = []
-        for k, (a, b) in enumerate(lines, 1):
-            ys = (a + b) // 2
-            xs = np.where(blue[a : b + 1].any(axis=0))[0]
-            x, y = int(x0 + (xs.min() + xs.max()) // 2), int(y0 + ys)
+        for k, (a, b) in enumerate(lines):
+            xs = (reg[a : b + 1].mean(axis=2) < 120).any(axis=0).nonzero()[0]
+            x = int(x0 + xs.min() + 25) if k else int(x0 + xs.min() + 5)  # past "1. "
+            y = int(y0 + (a + b) // 2)
+            n0 = len(self.console)
             self.page.mouse.click(x, y)
             self.mouse_at = (x, y)
-            time.sleep(3)
-            png, img2 = self.shot()
+            time.sleep(4)
+            png, _ = self.shot()
             (self.out / f"links-{k}.png").write_bytes(png)
             st = self.state()
-            self.m["links"].append({"k": k, "at": [x, y], "state": st})
-            S.log(f"link {k} at ({x}, {y}): time={st.get('time')} -> {self.out / f'links-{k}.png'}")
+            opened = [c for c in self.console[n0:] if "open_url" in c]
+            self.m["links"].append({"line": k, "at": [x, y], "time": st.get("time"), "opened": opened})
+            S.log(f"line {k} at ({x}, {y}): time={st.get('time')} opened={opened} -> links-{k}.png")
 
 
 def main() -> int:

@@ -322,7 +322,7 @@ class Run:
 
     def on_console(self, msg) -> None:
         t = msg.text
-        if msg.type in ("error", "warning") or "WARN" in t[:12] or "ERROR" in t[:12]:
+        if msg.type in ("error", "warning") or "WARN" in t[:12] or "ERROR" in t[:12] or "open_url" in t[:40]:
             if "Failed to fetch" in t or "ERR_FAILED" in t:
                 return  # the blocked external requests
             self.console.append(f"{self.el():7.1f} {msg.type}: {t[:500]}")
