@@ -509,10 +509,22 @@ class Run:
 
     def click_tab(self, n: int) -> None:
         """Make the Nth tab (1-based) of the viewport's tab bar active by clicking its
-        title. For that the page is made WIDE_W px wide for a moment, so that the bar
+        title. Unless it is in view, the page is made WIDE_W px wide for a moment, so that the bar
         shows some 30 tabs at once; tabs beyond those are brought into view with a
         horizontal mouse wheel over the bar and counted from the tab clicked last, the
         active one (white, or selection-blue, background). Then back to WIDTH x HEIGHT."""
+        if not self.bar_scrolled:  # in view as it is: no need to widen the page
+            tabs, (y_top, _, _), clip = self.bar()
+            whole = [t for t in tabs if t["x1"] < clip - 8]
+            if 1 <= n <= len(whole):
+                x, y = (whole[n - 1]["x0"] + whole[n - 1]["x1"]) // 2, y_top + 12
+                self.page.mouse.click(x, y)
+                self.mouse_at = (x, y)
+                if self.bar_until(lambda ts: any(q["active"] and q["x0"] - 4 <= x <= q["x1"] + 4 for q in ts),
+                                  timeout=60) is None:
+                    raise CheckFailed(f"clicked tab {n} at x={x} but it did not become the active tab")
+                log(f"  tab {n}: clicked its title at ({x}, {y})")
+                return
         self.page.set_viewport_size({"width": WIDE_W, "height": WIDE_H})
         try:
             tabs = self.bar_until(lambda t: bool(t) and t[-1]["x1"] > WIDTH, timeout=60)
