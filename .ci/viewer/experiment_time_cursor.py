@@ -127,7 +127,8 @@ class Exp(S.Run):
             if v and start is None:
                 start = i
             elif not v and start is not None:
-                lines.append((start, i - 1))
+                if i - start >= 5:  # not an underline or a bracket's tail
+                    lines.append((start, i - 1))
                 start = None
         self.m["links"] = []
         for k, (a, b) in enumerate(lines):
