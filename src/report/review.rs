@@ -684,7 +684,7 @@ fn index_line(r: &ReviewPair, base: &str, peak: Option<(usize, f64)>) -> String 
         Some(Severity::Emergency) => "⚠ emergency".to_string(),
     };
     format!(
-        "| {} | `{}` | {:.4} | {flags} | {peak} | {:.0} | {} | {} | `{base}` |",
+        "| {} | `{}` | {:.4} | {flags} | {peak} | {:.0} | {} | {} | [{base}](recording://{base}) |",
         r.why.tag(),
         r.pair.pair_id,
         r.why.mean(),
@@ -698,7 +698,7 @@ fn index_line(r: &ReviewPair, base: &str, peak: Option<(usize, f64)>) -> String 
 fn index_markdown(reviewed: &[Reviewed]) -> String {
     let by_hint = "#N: N-th most interactive by mean score; RN: N-th random pair";
     let mut md = format!(
-        "# reviewed pairs\n\n{} pairs, in tab order ({by_hint}). Peak: the most intense frame (at `pair_time` = 0 in the pair's tab; time on `recording_time`). ⚠: data-quality flags (see the pair's info).\n\n| tab | pair | mean score | flags | peak | duration [s] | v_foll [m/s] | v_lead [m/s] | entity |\n|---|---|---|---|---|---|---|---|---|\n",
+        "# reviewed pairs\n\n{} pairs, in tab order ({by_hint}). Peak: the most intense frame (at `pair_time` = 0 in the pair's tab; time on `recording_time`). ⚠: data-quality flags (see the pair's info). A click on an entity selects it.\n\n| tab | pair | mean score | flags | peak | duration [s] | v_foll [m/s] | v_lead [m/s] | entity |\n|---|---|---|---|---|---|---|---|---|\n",
         reviewed.len()
     );
     for r in reviewed {
