@@ -229,13 +229,12 @@ fn log_container(
                 arch = arch.with_display_name(rerun::components::Name(name.clone().into()));
             }
             if let Some(sh) = &c.shares {
-                let shares = sh.iter().map(|&s| bpc::ColumnShare(s.into()));
-                match c.layout {
+                arch = match c.layout {
                     Layout::Vertical => {
-                        arch = arch.with_row_shares(sh.iter().map(|&s| bpc::RowShare(s.into())))
+                        arch.with_row_shares(sh.iter().map(|&s| bpc::RowShare(s.into())))
                     }
-                    _ => arch = arch.with_col_shares(shares),
-                }
+                    _ => arch.with_col_shares(sh.iter().map(|&s| bpc::ColumnShare(s.into()))),
+                };
             }
             if let Some(k) = c.active.and_then(|k| children.get(k)) {
                 arch = arch.with_active_tab(bpc::ActiveTab(k.as_str().into()));

@@ -26,6 +26,10 @@
 //! interactive by rank, then the random ones. The pair tabs' plots show the pair's own time
 //! range on `pair_time`.
 
+mod layout;
+mod text;
+mod why;
+
 use std::path::Path;
 
 use rerun::components::MarkerShape;
@@ -36,8 +40,12 @@ use crate::io::rrd::RrdFile;
 use crate::Result;
 use crate::histogram::{Bins, Histogram};
 use crate::pairs::Pair;
-use crate::pairs::quality::{Check, Flag, Severity};
+use crate::pairs::quality::{Check, Flag};
 use crate::sample::{Kind, fmt_pct};
+
+use layout::pair_tab;
+use text::{index_line, index_markdown, info_markdown};
+pub use why::Why;
 
 /// The frames of one subset in one reviewed pair.
 #[derive(Debug, Clone)]
@@ -51,57 +59,6 @@ pub struct Marks {
     pub samples: Vec<usize>,
     /// Threshold on the sampling score (interactive / non-interactive only).
     pub threshold: Option<f64>,
-}
-
-/// Why a pair is reviewed; the recording orders its tabs by this.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Why {
-    /// Rank `rank` (1 = highest) by the pair's mean sampling score `mean`.
-    MostInteractive { rank: usize, mean: f64 },
-    /// The `rank`-th of the pairs drawn at random (in pair order), mean sampling score `mean`.
-    Random { rank: usize, mean: f64 },
-    /// Every pair is reviewed; rank by mean sampling score.
-    All { rank: usize, mean: f64 },
-}
-
-impl Why {
-    /// Tab order: most interactive by rank, then random by rank (then all by rank).
-    pub fn order(&self) -> (u8, usize) {
-        match *self {
-            Why::MostInteractive { rank, .. } => (0, rank),
-            Why::Random { rank, .. } => (1, rank),
-            Why::All { rank, .. } => (2, rank),
-        }
-    }
-
-    /// The pair's mean sampling score.
-    pub fn mean(&self) -> f64 {
-        match *self {
-            Why::MostInteractive { mean, .. }
-            | Why::Random { mean, .. }
-            | Why::All { mean, .. } => mean,
-        }
-    }
-
-    /// The short tag that starts the pair's tab name: `#3`, `R3`, or `3`.
-    pub fn tag(&self) -> String {
-        match *self {
-            Why::MostInteractive { rank, .. } => format!("#{rank}"),
-            Why::Random { rank, .. } => format!("R{rank}"),
-            Why::All { rank, .. } => format!("{rank}"),
-        }
-    }
-
-    /// E.g. `most interactive #1 (mean 0.0964)`.
-    pub fn describe(&self) -> String {
-        match *self {
-            Why::MostInteractive { rank, mean } => {
-                format!("most interactive #{rank} (mean {mean:.4})")
-            }
-            Why::Random { rank, mean } => format!("random #{rank} (mean {mean:.4})"),
-            Why::All { rank, mean } => format!("all pairs, #{rank} by mean (mean {mean:.4})"),
-        }
-    }
 }
 
 /// One pair to review.
@@ -596,194 +553,6 @@ fn set_secs(rec: &rerun::RecordingStream, timeline: &'static str, secs: f64) {
     );
 }
 
-/// The pair's info document: why it is reviewed, its source, subsets and flags.
-fn info_markdown(r: &ReviewPair, peak: Option<(usize, f64)>) -> String {
-    let s = &r.pair.samples;
-    let by = r.by;
-    let mut key = String::from(
-        "**key**: blue follower, orange leader; `pair_time` 0 = the most intense frame",
-    );
-    for kind in Kind::ALL {
-        if let Some(m) = r.tightest(kind) {
-            let (shape, what) = match kind {
-                Kind::Interactive => ("▲ red", format!("top {} %", fmt_pct(m.pct))),
-                Kind::NonInteractive => ("▼ blue", format!("bottom {} %", fmt_pct(m.pct))),
-                Kind::Random => ("● grey", format!("random {} %", fmt_pct(2.0 * m.pct))),
-            };
-            let line = if m.threshold.is_some() {
-                " (line: threshold)"
-            } else {
-                ""
-            };
-            key.push_str(&format!("; {by} {shape}: {what}{line}"));
-        }
-    }
-    if !r.flags.is_empty() {
-        key.push_str("; × black: data-quality flag");
-    }
-    let mut md = format!(
-        "{key}\n\n# {}\n\n- reviewed: {}\n- source: `{}`\n- recording: {}\n- follower id: {}, leader id: {}\n- {} samples, {:.1} s; {} scored frames\n",
-        r.pair.pair_id,
-        r.why.describe(),
-        r.pair.source,
-        r.pair.recording,
-        r.pair.follower_id.map_or("-".into(), |v| v.to_string()),
-        r.pair.leader_id.map_or("-".into(), |v| v.to_string()),
-        s.len(),
-        s.duration_s(),
-        r.scored.len(),
-    );
-    match peak {
-        Some((i, v)) => md.push_str(&format!(
-            "- most intense frame: {by} = {v:.4} at {:.2} s on `recording_time` (frame {}); `pair_time` is s from it\n",
-            s.t_s[i], s.frame[i]
-        )),
-        None => md.push_str(&format!(
-            "- no scored frame; `pair_time` is s from the first sample ({:.2} s on `recording_time`)\n",
-            s.t_s.first().copied().unwrap_or(0.0)
-        )),
-    }
-    md.push_str("\n## subsets (frames of this pair)\n\n");
-    for m in &r.marks {
-        let th = m
-            .threshold
-            .map(|t| {
-                let op = if m.kind == Kind::Interactive {
-                    "≥"
-                } else {
-                    "≤"
-                };
-                format!(", {by} {op} {t:.4}")
-            })
-            .unwrap_or_default();
-        md.push_str(&format!("- `{}`: {}{th}\n", m.subset, m.samples.len()));
-    }
-    md.push_str("\n## data-quality flags\n\n");
-    if r.flags.is_empty() {
-        md.push_str("none\n");
-    }
-    for f in r.flags {
-        md.push_str(&format!("- {}\n", f.describe()));
-    }
-    md
-}
-
-/// The pair's line of the review index.
-fn index_line(r: &ReviewPair, base: &str, peak: Option<(usize, f64)>) -> String {
-    let s = &r.pair.samples;
-    let range = |v: &[f64]| {
-        let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        format!("{lo:.1}–{hi:.1}")
-    };
-    let peak = peak.map_or("-".into(), |(i, v)| format!("{v:.3} at {:.1} s", s.t_s[i]));
-    let worst = r.flags.iter().map(|f| f.severity).min();
-    let flags = match worst {
-        None => String::new(),
-        Some(Severity::Implausible) => "⚠ implausible".to_string(),
-        Some(Severity::Emergency) => "⚠ emergency".to_string(),
-    };
-    format!(
-        "| {} | `{}` | {:.4} | {flags} | {peak} | {:.0} | {} | {} | [{base}](recording://{base}) |",
-        r.why.tag(),
-        r.pair.pair_id,
-        r.why.mean(),
-        s.duration_s(),
-        range(&s.v_foll),
-        range(&s.v_lead),
-    )
-}
-
-/// The review index: the reviewed pairs in tab order.
-fn index_markdown(reviewed: &[Reviewed]) -> String {
-    let by_hint = "#N: N-th most interactive by mean score; RN: N-th random pair";
-    let mut md = format!(
-        "# reviewed pairs\n\n{} pairs, in tab order ({by_hint}). Peak: the most intense frame (at `pair_time` = 0 in the pair's tab; time on `recording_time`). ⚠: data-quality flags (see the pair's info). A click on an entity selects it.\n\n| tab | pair | mean score | flags | peak | duration [s] | v_foll [m/s] | v_lead [m/s] | entity |\n|---|---|---|---|---|---|---|---|---|\n",
-        reviewed.len()
-    );
-    for r in reviewed {
-        md.push_str(&r.line);
-        md.push('\n');
-    }
-    md
-}
-
-/// The pair's tab of the blueprint; its plots show the pair's time range on `pair_time`
-/// (s from `t0`).
-fn pair_tab(r: &ReviewPair, base: &str, t0: f64) -> Container {
-    let s = &r.pair.samples;
-    let (lo, hi) = match (s.t_s.first(), s.t_s.last()) {
-        (Some(a), Some(b)) => (a - t0, b - t0),
-        _ => (0.0, 0.0),
-    };
-    let pad = 0.02 * (hi - lo).max(1.0);
-    let ts = |name: String, path: String| {
-        View::time_series(name, path).time_axis_range(lo - pad, hi + pad)
-    };
-    let by = r.by;
-    let other = if by == "w2" { "js" } else { "w2" };
-    let unit = |score: &str| if score == "w2" { "m/s²" } else { "nats" };
-    // Legends off: the titles and the key at the top of the info panel say what is drawn.
-    let by_plot = ts(
-        format!("{by} [{}], sampling score", unit(by)),
-        format!("/{base}/{by}"),
-    )
-    .no_legend();
-    let other_plot = ts(
-        format!("{other} [{}]", unit(other)),
-        format!("/{base}/{other}"),
-    )
-    .no_legend();
-    Container::new(
-        Layout::Vertical,
-        vec![
-            Container::new(
-                Layout::Horizontal,
-                vec![
-                    ts("speed [m/s]".into(), format!("/{base}/speed"))
-                        .no_legend()
-                        .into(),
-                    ts("gap [m]".into(), format!("/{base}/gap"))
-                        .no_legend()
-                        .into(),
-                    ts("acceleration [m/s²]".into(), format!("/{base}/accel"))
-                        .no_legend()
-                        .into(),
-                ],
-            )
-            .into(),
-            Container::new(
-                Layout::Horizontal,
-                vec![
-                    by_plot.into(),
-                    other_plot.into(),
-                    View::text_document("pair", format!("/{base}/info")).into(),
-                ],
-            )
-            .into(),
-            Container::new(
-                Layout::Horizontal,
-                vec![
-                    // The viewer opens at the first time it loads, not at pair_time 0, so the
-                    // intense moment gets a view of its own.
-                    View::spatial_2d(
-                        "top-down at the most intense frame (pair_time 0 s), follower frame [m]",
-                        format!("/{base}/topdown"),
-                    )
-                    .visible_range("pair_time", 0.0, 0.0)
-                    .into(),
-                    View::spatial_2d(
-                        "top-down at the time cursor, follower frame [m]",
-                        format!("/{base}/topdown"),
-                    )
-                    .into(),
-                ],
-            )
-            .into(),
-        ],
-    )
-    .named(r.tab_name())
-}
 /// Where the top-down view draws the two vehicles and the lane, m (follower frame).
 #[derive(Debug, Clone, Copy)]
 struct TopDown {
