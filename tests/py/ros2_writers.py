@@ -21,7 +21,7 @@ use its own writer; this check feeds it files from the official writers instead.
    schemas/ros2 and the conventions below. Each object list also holds a car in the next lane
    5 m ahead of the ego's front bumper and an oncoming car 40 m ahead in the opposite lane:
    neither may become a leader.
-   Every message of one file per variant is decoded back with both `mcap_ros2`'s decoder and
+   Every message of the first 20 s of one file per variant is decoded back with both `mcap_ros2`'s decoder and
    rosbags' `deserialize_cdr`, and the own-format values (speeds, accelerations, track ids,
    classes, lengths, net gaps from the geometry) must come back.
 3. `cf-scan pairs` on each ROS 2 directory must give every own-format frame (merge on pair_id
@@ -102,8 +102,10 @@ def typestore():
 
 
 def run(binary, *args):
+    """Exit code and the first error line (else the last line) of a cf-scan run."""
     r = subprocess.run([binary, *map(str, args)], capture_output=True, text=True)
-    return r.returncode, (r.stderr.strip() or r.stdout.strip()).splitlines()[-1:] or [""]
+    lines = (r.stderr.strip() or r.stdout.strip()).splitlines() or [""]
+    return r.returncode, [next((x for x in lines if "error" in x), lines[-1])]
 
 
 # --- the drive, as the ROS 2 messages say it -------------------------------------------------
@@ -261,19 +263,22 @@ def get(o, *names):
     return o
 
 
-def decoded(path, ts):
-    """(topic, log_time, mcap_ros2 message, rosbags message) of every message; metadata."""
+def decoded(path, ts, end_time=None):
+    """(topic, log_time, mcap_ros2 message, rosbags message) of every message (before
+    `end_time`, ns); the metadata records."""
+    factory = DecoderFactory()
     with open(path, "rb") as f:
-        r = make_reader(f, decoder_factories=[DecoderFactory()])
+        r = make_reader(f)
         meta = {m.name: dict(m.metadata) for m in r.iter_metadata()}
-        msgs = [(c.topic, m.log_time, d, ts.deserialize_cdr(m.data, s.name))
-                for s, c, m, d in r.iter_decoded_messages()]
+        msgs = [(c.topic, m.log_time, factory.decoder_for(c.message_encoding, s)(m.data),
+                 ts.deserialize_cdr(m.data, s.name)) for s, c, m in r.iter_messages(ending_before=end_time)]
     return msgs, meta
 
 
-def check_read_back(path, samples, frame, ts):
-    """Both decoders give back the own-format values of every message of `path`."""
-    msgs, meta = decoded(path, ts)
+def check_read_back(path, samples, frame, ts, seconds=20):
+    """Both decoders give back the own-format values of every message of the first `seconds`
+    of `path` (all of it takes long in pure Python)."""
+    msgs, meta = decoded(path, ts, end_time=samples[0][0] + int(seconds * 1e9))
     vi = {k: float(v) for k, v in meta["vehicle_info"].items()}
     assert vi == vehicle_info(samples[0][1]["length"]), vi
     front, rear = vi["wheel_base"] + vi["front_overhang"], vi["rear_overhang"]
@@ -297,7 +302,7 @@ def check_read_back(path, samples, frame, ts):
         e, objs = by_time[t]
         for m in (a, b):
             assert get(m, "header", "frame_id") == frame
-            got = {}
+            got, lead = {}, None
             for o in get(m, "objects"):
                 tid = int.from_bytes(bytes(get(o, "object_id", "uuid"))[:8], "little")
                 px = get(o, "kinematics", "pose_with_covariance", "pose", "position", "x")
@@ -308,6 +313,14 @@ def check_read_back(path, samples, frame, ts):
                 got[tid] = (gap_ahead, gap_behind, get(o, "kinematics", "twist_with_covariance", "twist", "linear", "x"),
                             get(o, "kinematics", "acceleration_with_covariance", "accel", "linear", "x"), ln,
                             get(get(o, "classification")[0], "label"))
+                py = get(o, "kinematics", "pose_with_covariance", "pose", "position", "y")
+                if abs(py) < LANE_W / 2 and gap_ahead > 0 and (lead is None or gap_ahead < lead[1]):
+                    lead = (tid, gap_ahead)
+            # The leader from the geometry (in the lane, smallest positive gap) is the own one.
+            lane = e.get("lane_id", 0)
+            own = [(o["gap"], o["track_id"]) for o in objs if o["gap"] > 0 and (
+                o.get("in_ego_lane") or (o.get("lane_id", 0) != 0 and o.get("lane_id") == lane))]
+            assert (lead and lead[0]) == (min(own)[1] if own else None), (path, t, lead, own)
             assert set(got) == {o["track_id"] for o in objs} | {PARALLEL_ID, ONCOMING_ID}, (t, got.keys())
             for o in objs:
                 ga, gb, v, acc, ln, label = got[o["track_id"]]
@@ -380,8 +393,8 @@ def main():
             if stem == stems[0]:
                 n_checked[(writer, frame)] = check_read_back(p, samples, frame, ts)
     for (writer, frame), n in n_checked.items():
-        print(f"{writer}/{frame}: {stems[0]}.mcap read back by mcap_ros2 and rosbags: {n} messages, "
-              f"own-format values and gaps recovered")
+        print(f"{writer} writer, objects in {frame}: {stems[0]}.mcap read back by mcap_ros2 and rosbags "
+              f"({n} messages): own-format values and net gaps recovered")
 
     # 3. cf-scan on the ROS 2 logs gives the own-format pairs.
     for (writer, frame), d in variants.items():
