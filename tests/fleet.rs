@@ -441,8 +441,8 @@ fn logs_with_other_field_names_read_through_a_mapping() {
     )
     .unwrap();
     let opts = FleetOptions {
-        ego_topic: "/car/state".into(),
-        objects_topic: "/car/tracks".into(),
+        ego_topic: Some("/car/state".into()),
+        objects_topic: Some("/car/tracks".into()),
         fields: cf_scan::ingest::fleet::FieldMap::from_file(&map).unwrap(),
         ..Default::default()
     };

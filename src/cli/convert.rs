@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 
+use cf_scan::ingest::fleet::ros2_writer::convert_recording_ros2;
 use cf_scan::ingest::fleet::writer::{Encoding, LogLayout, convert_recording};
 use cf_scan::ingest::highd::Recording;
 use cf_scan::ingest::{Input, resolve};
@@ -10,6 +11,14 @@ use cf_scan::{Error, Result};
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum To {
     Mcap,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, clap::ValueEnum)]
+enum FormatArg {
+    /// cf-scan's fleet schema (schemas/fleet.md): ego state and objects with net gaps.
+    CfScan,
+    /// ROS 2 bags (CDR): nav_msgs Odometry, Autoware TrackedObjects in the map frame.
+    Ros2,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -36,7 +45,11 @@ pub struct Args {
     /// Output directory: one `highd-<recording>-<vehicle>.mcap` per vehicle.
     #[arg(long)]
     out: PathBuf,
-    /// Message encoding.
+    /// Message schema: cf-scan's fleet format, or ROS 2 (Odometry, AccelWithCovarianceStamped,
+    /// Autoware TrackedObjects; schemas/fleet.md "ROS logs").
+    #[arg(long, value_enum, default_value_t = FormatArg::CfScan)]
+    format: FormatArg,
+    /// Message encoding of the cf-scan format (ROS 2 logs are CDR).
     #[arg(long, value_enum, default_value_t = EncArg::Protobuf)]
     encoding: EncArg,
     /// Chunk compression.
@@ -76,7 +89,10 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
             ));
         };
         let rec = Recording::read(rf)?;
-        files += convert_recording(&rec, &a.out, layout)?.len();
+        files += match a.format {
+            FormatArg::CfScan => convert_recording(&rec, &a.out, layout)?.len(),
+            FormatArg::Ros2 => convert_recording_ros2(&rec, &a.out, layout)?.len(),
+        };
         pb.inc(1);
     }
     pb.finish_and_clear();

@@ -22,12 +22,82 @@ pub struct SeedArg {
 /// Fleet-log (MCAP) topics that make a file a car-following log.
 #[derive(Debug, Clone, clap::Args)]
 pub struct TopicArgs {
-    /// Fleet logs (MCAP): topic of the ego state.
-    #[arg(long, default_value = "/ego/state")]
-    pub ego_topic: String,
-    /// Fleet logs (MCAP): topic of the tracked objects.
-    #[arg(long, default_value = "/perception/objects")]
-    pub objects_topic: String,
+    /// Fleet logs (MCAP): topic of the ego state [default: /ego/state; ROS logs: found by
+    /// message type, e.g. nav_msgs/msg/Odometry].
+    #[arg(long)]
+    pub ego_topic: Option<String>,
+    /// Fleet logs (MCAP): topic of the tracked objects [default: /perception/objects; ROS
+    /// logs: found by message type, e.g. autoware_perception_msgs/msg/TrackedObjects].
+    #[arg(long)]
+    pub objects_topic: Option<String>,
+    /// ROS logs: topic of the ego acceleration (sensor_msgs/msg/Imu, geometry_msgs/msg/Accel*)
+    /// [default: found by message type; none: differentiated from the speed].
+    #[arg(long)]
+    pub accel_topic: Option<String>,
+}
+
+impl TopicArgs {
+    /// Fleet options with these topics.
+    pub fn fleet(&self) -> cf_scan::ingest::fleet::FleetOptions {
+        cf_scan::ingest::fleet::FleetOptions {
+            ego_topic: self.ego_topic.clone(),
+            objects_topic: self.objects_topic.clone(),
+            accel_topic: self.accel_topic.clone(),
+            ..Default::default()
+        }
+    }
+}
+
+/// ROS fleet logs: how the leader is found from geometry, and the ego's dimensions.
+#[derive(Debug, Clone, clap::Args)]
+pub struct GeometryArgs {
+    /// ROS logs: width of the lane corridor around the ego's path, m (leaders are within half
+    /// of it).
+    #[arg(long, default_value_t = 3.5)]
+    pub lane_width: f64,
+    /// ROS logs: object classes that can be leaders (vehicle, cyclist, pedestrian, unknown).
+    #[arg(long, value_delimiter = ',', default_value = "vehicle")]
+    pub leader_classes: Vec<String>,
+    /// ROS logs without `vehicle_info` metadata: the ego's Autoware vehicle_info.param.yaml.
+    #[arg(long)]
+    pub vehicle_info: Option<PathBuf>,
+    /// ROS logs without `vehicle_info` metadata: the ego's length, m (with --ego-front).
+    #[arg(long, requires = "ego_front", conflicts_with = "vehicle_info")]
+    pub ego_length: Option<f64>,
+    /// ROS logs without `vehicle_info` metadata: base_link (rear axle) to front bumper, m.
+    #[arg(long, requires = "ego_length")]
+    pub ego_front: Option<f64>,
+}
+
+impl GeometryArgs {
+    /// Sets the corridor and vehicle of `f`.
+    pub fn apply(&self, f: &mut cf_scan::ingest::fleet::FleetOptions) -> Result<()> {
+        use cf_scan::ingest::fleet::{ros::layout::Class, vehicle::VehicleInfo};
+        if !(self.lane_width.is_finite() && self.lane_width > 0.0 && self.lane_width < 20.0) {
+            return Err(Error::Usage("--lane-width must be in (0, 20) m".into()));
+        }
+        f.corridor.lane_width = self.lane_width;
+        f.corridor.classes = self
+            .leader_classes
+            .iter()
+            .map(|c| {
+                Class::parse(c.trim()).ok_or_else(|| {
+                    Error::Usage(format!(
+                        "--leader-classes: `{c}` is not vehicle, cyclist, pedestrian or unknown"
+                    ))
+                })
+            })
+            .collect::<Result<_>>()?;
+        f.vehicle = match (&self.vehicle_info, self.ego_length, self.ego_front) {
+            (Some(p), _, _) => Some(VehicleInfo::from_file(p)?),
+            (None, Some(l), Some(fr)) => Some(
+                VehicleInfo::from_flags(l, fr)
+                    .map_err(|e| Error::Usage(format!("--ego-length/--ego-front: {e}")))?,
+            ),
+            _ => None,
+        };
+        Ok(())
+    }
 }
 
 /// NUTS settings of the Bayesian IDM calibration (`calibrate`, `study`).
@@ -111,6 +181,8 @@ pub struct IngestArgs {
     position_ref: Option<PosArg>,
     #[command(flatten)]
     topics: TopicArgs,
+    #[command(flatten)]
+    geometry: GeometryArgs,
     /// Fleet logs (MCAP): a chunk with a bad CRC is an error instead of skipped with a warning.
     #[arg(long)]
     strict: bool,
@@ -194,18 +266,19 @@ impl IngestArgs {
         if !(self.max_hole.is_finite() && self.max_hole > 0.0) {
             return Err(Error::Usage("--max-hole must be positive".into()));
         }
-        Ok(IngestOptions {
-            fleet: cf_scan::ingest::fleet::FleetOptions {
-                ego_topic: self.topics.ego_topic.clone(),
-                objects_topic: self.topics.objects_topic.clone(),
-                strict: self.strict,
-                max_hole_s: self.max_hole,
-                reorder_window_s: self.reorder_window,
-                fields: match &self.fleet_mapping {
-                    Some(p) => cf_scan::ingest::fleet::FieldMap::from_file(p)?,
-                    None => Default::default(),
-                },
+        let mut fleet = cf_scan::ingest::fleet::FleetOptions {
+            strict: self.strict,
+            max_hole_s: self.max_hole,
+            reorder_window_s: self.reorder_window,
+            fields: match &self.fleet_mapping {
+                Some(p) => cf_scan::ingest::fleet::FieldMap::from_file(p)?,
+                None => Default::default(),
             },
+            ..self.topics.fleet()
+        };
+        self.geometry.apply(&mut fleet)?;
+        Ok(IngestOptions {
+            fleet,
             extract,
             map,
             length_unit: self.length_unit.map(|u| match u {

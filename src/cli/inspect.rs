@@ -20,11 +20,7 @@ pub struct Args {
 
 /// Describes an MCAP log, as text or as one line of JSON; Err when it could not be read.
 fn mcap_one(p: &Path, a: &Args) -> Result<()> {
-    let opts = cf_scan::ingest::fleet::FleetOptions {
-        ego_topic: a.topics.ego_topic.clone(),
-        objects_topic: a.topics.objects_topic.clone(),
-        ..Default::default()
-    };
+    let opts = a.topics.fleet();
     let j = cf_scan::ingest::fleet::inspect_mcap(p, &opts);
     if a.json {
         println!("{}", serde_json::to_string(&j).unwrap_or_default());
@@ -72,16 +68,47 @@ fn mcap_one(p: &Path, a: &Args) -> Result<()> {
         for w in j["warnings"].as_array().into_iter().flatten() {
             println!("  warning: {}", w.as_str().unwrap_or(""));
         }
-        println!(
-            "  car-following topics ({} and {}): {}",
-            a.topics.ego_topic,
-            a.topics.objects_topic,
-            if j["car_following"].as_bool() == Some(true) {
-                "found"
-            } else {
-                "not found"
+        let ros = j["ros"].as_object().filter(|r| !r.is_empty());
+        match ros {
+            Some(r) => {
+                for (role, o) in r {
+                    let frames = [("frame_id", "frame"), ("child_frame_id", "child frame")]
+                        .iter()
+                        .filter_map(|(k, n)| o[*k].as_str().map(|f| format!(", {n} `{f}`")))
+                        .collect::<String>();
+                    println!(
+                        "  ROS {role}: {} ({}){frames}",
+                        o["topic"].as_str().unwrap_or(""),
+                        o["type"].as_str().unwrap_or("")
+                    );
+                }
+                for u in j["ros_unreadable"].as_array().into_iter().flatten() {
+                    println!("  unreadable: {}", u.as_str().unwrap_or(""));
+                }
+                println!(
+                    "  car-following topics (ROS, by message type): {}",
+                    if j["car_following"].as_bool() == Some(true) {
+                        "found"
+                    } else {
+                        "not found (needs an ego and an objects topic)"
+                    }
+                );
             }
-        );
+            None => println!(
+                "  car-following topics ({} and {}): {}",
+                opts.ego_topic
+                    .as_deref()
+                    .unwrap_or(cf_scan::ingest::fleet::OWN_EGO_TOPIC),
+                opts.objects_topic
+                    .as_deref()
+                    .unwrap_or(cf_scan::ingest::fleet::OWN_OBJECTS_TOPIC),
+                if j["car_following"].as_bool() == Some(true) {
+                    "found"
+                } else {
+                    "not found"
+                }
+            ),
+        }
     }
     match j["error"].as_str() {
         Some(e) => Err(Error::Usage(e.to_string())),

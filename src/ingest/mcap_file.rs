@@ -53,6 +53,8 @@ pub struct FileInfo {
     pub attachments: Vec<String>,
     /// Metadata record names.
     pub metadata: Vec<String>,
+    /// Metadata records (name and key/value pairs), in file order.
+    pub metadata_records: Vec<(String, BTreeMap<String, String>)>,
     pub chunks: u64,
     /// Compression names of the chunks seen.
     pub compressions: Vec<String>,
@@ -265,7 +267,10 @@ fn handle(
             }
         }
         Record::Attachment { header, .. } if !in_summary => info.attachments.push(header.name),
-        Record::Metadata(m) if !in_summary => info.metadata.push(m.name),
+        Record::Metadata(m) if !in_summary => {
+            info.metadata.push(m.name.clone());
+            info.metadata_records.push((m.name, m.metadata));
+        }
         Record::Statistics(_)
         | Record::ChunkIndex(_)
         | Record::AttachmentIndex(_)

@@ -3,6 +3,8 @@
 
 use std::path::Path;
 
+use super::geometry::{self, ListFrame, Pose, Tally};
+use super::ros::layout::RawObjects;
 use super::{FleetOptions, trailing_number};
 use crate::pairs::{Pair, Samples, SourceSummary};
 
@@ -14,6 +16,8 @@ pub(super) struct Ego {
     pub(super) a: f64,
     pub(super) lane: i64,
     pub(super) len: f64,
+    /// World pose (ROS logs), for objects given with poses.
+    pub(super) pose: Option<Pose>,
 }
 
 /// An object ahead, as seen at one instant.
@@ -56,21 +60,59 @@ pub(super) fn lerp(a: f64, b: f64, w: f64) -> f64 {
 /// A decoded message waiting in the reorder buffer.
 #[derive(Debug)]
 pub(super) enum Event {
+    /// Ego longitudinal acceleration (m/s²) at a time (s): ROS logs with a separate topic.
+    Accel(f64, f64),
     Ego(Ego),
     List(f64, Vec<Ahead>),
+    /// Objects with poses (ROS logs), matched to the ego's path when the ego pose is known.
+    Scene(f64, RawObjects),
 }
 
 impl Event {
     pub(super) fn t(&self) -> f64 {
         match self {
+            Event::Accel(t, _) => *t,
             Event::Ego(e) => e.t,
-            Event::List(t, _) => *t,
+            Event::List(t, _) | Event::Scene(t, _) => *t,
+        }
+    }
+    fn kind(&self) -> u8 {
+        match self {
+            Event::Accel(..) => 0,
+            Event::Ego(_) => 1,
+            Event::List(..) | Event::Scene(..) => 2,
         }
     }
 }
 
-/// Heap entry: earliest time first; at equal times ego states before object lists, then
-/// arrival order.
+/// An object list waiting for the ego state at its time.
+#[derive(Debug)]
+pub(super) enum Waiting {
+    Ahead(Vec<Ahead>),
+    Scene(RawObjects),
+}
+
+/// The geometry of ROS logs: how object lists are matched to the ego's path.
+#[derive(Debug, Default)]
+pub(super) struct Geo {
+    pub(super) corridor: geometry::Corridor,
+    /// The frame object lists are in, when the mapping says (else from the frame ids).
+    pub(super) list_frame: Option<ListFrame>,
+    /// World and ego frame ids of the odometry.
+    pub(super) ego_frames: Option<(String, String)>,
+    pub(super) tally: Tally,
+    /// Object lists whose frame is neither the ego's world frame nor its own: (count, frame).
+    pub(super) unknown_frame: (usize, String),
+    /// Object lists in each frame kind (world, ego).
+    pub(super) lists: [usize; 2],
+    /// Accelerations and leader speeds filled by differentiation: ego accel, leader speed, leader accel.
+    pub(super) derived: [usize; 3],
+    /// Frames whose ego acceleration came from the acceleration topic.
+    pub(super) accel_measured: usize,
+}
+
+/// Heap entry: earliest time first; at equal times accelerations, then ego states, then object
+/// lists, then arrival order.
 pub(super) struct Queued(f64, u8, u64, Event);
 
 impl PartialEq for Queued {
@@ -104,6 +146,8 @@ pub(super) struct Run {
     pub(super) bad: bool,
     pub(super) k: i64,
     pub(super) smp: Samples,
+    /// Fill missing accelerations and leader speeds by differentiation (ROS logs).
+    pub(super) derive: bool,
 }
 
 /// Builds pairs from time-ordered messages in bounded memory: a reorder buffer of
@@ -124,7 +168,11 @@ pub(super) struct Builder<'a> {
     pub(super) late: usize,
     pub(super) prev_ego: Option<Ego>,
     pub(super) last_list_t: f64,
-    pub(super) pending: std::collections::VecDeque<(f64, Vec<Ahead>)>,
+    pub(super) pending: std::collections::VecDeque<(f64, Waiting)>,
+    /// The latest ego acceleration (time s, m/s²) of a separate acceleration topic.
+    pub(super) accel: Option<(f64, f64)>,
+    /// ROS logs: leaders from geometry; missing accelerations and leader speeds differentiated.
+    pub(super) geo: Option<Geo>,
     pub(super) run: Option<Run>,
     pub(super) count: std::collections::HashMap<i64, usize>,
     pub(super) pairs: Vec<Pair>,
@@ -154,6 +202,8 @@ impl<'a> Builder<'a> {
             prev_ego: None,
             last_list_t: f64::NAN,
             pending: Default::default(),
+            accel: None,
+            geo: None,
             run: None,
             count: Default::default(),
             pairs: Vec::new(),
@@ -171,9 +221,10 @@ impl<'a> Builder<'a> {
         }
         match &ev {
             Event::Ego(_) => self.ego_messages += 1,
-            Event::List(..) => self.object_messages += 1,
+            Event::List(..) | Event::Scene(..) => self.object_messages += 1,
+            Event::Accel(..) => {}
         }
-        let kind = u8::from(matches!(ev, Event::List(..)));
+        let kind = ev.kind();
         self.heap.push(Queued(t, kind, self.seq, ev));
         self.seq += 1;
         self.max_t = self.max_t.max(t);
@@ -190,7 +241,19 @@ impl<'a> Builder<'a> {
 
     pub(super) fn process(&mut self, ev: Event, summary: &mut SourceSummary) {
         match ev {
-            Event::Ego(e) => {
+            Event::Accel(t, a) => self.accel = Some((t, a)),
+            Event::Ego(mut e) => {
+                // Zero-order hold of the acceleration topic: its latest value at or before the
+                // pose, if not older than --max-hole.
+                if e.a.is_nan()
+                    && let Some((ta, a)) = self.accel
+                    && e.t - ta <= self.opts.max_hole_s
+                {
+                    e.a = a;
+                    if let Some(g) = &mut self.geo {
+                        g.accel_measured += 1;
+                    }
+                }
                 if let Some(p) = &self.prev_ego {
                     if e.t == p.t {
                         return;
@@ -205,17 +268,21 @@ impl<'a> Builder<'a> {
                     }
                     let (t, ahead) = self.pending.pop_front().expect("front");
                     let state = match &self.prev_ego {
-                        _ if t == e.t => Some((e.v, e.a, e.lane, e.len)),
-                        Some(p) if t == p.t => Some((p.v, p.a, p.lane, p.len)),
+                        _ if t == e.t => Some((e.v, e.a, e.lane, e.len, e.pose)),
+                        Some(p) if t == p.t => Some((p.v, p.a, p.lane, p.len, p.pose)),
                         Some(p) if p.t < t && e.t - p.t <= self.opts.max_hole_s => {
                             let w = (t - p.t) / (e.t - p.t);
                             let lane = if w < 0.5 { p.lane } else { e.lane };
-                            Some((lerp(p.v, e.v, w), lerp(p.a, e.a, w), lane, p.len))
+                            let pose = match (&p.pose, &e.pose) {
+                                (Some(a), Some(b)) => Some(geometry::lerp_pose(a, b, w)),
+                                _ => None,
+                            };
+                            Some((lerp(p.v, e.v, w), lerp(p.a, e.a, w), lane, p.len, pose))
                         }
                         _ => None,
                     };
-                    if let Some(st) = state {
-                        self.observe(t, &ahead, st, summary);
+                    if let Some((v, a, lane, len, pose)) = state {
+                        self.observe_waiting(t, ahead, (v, a, lane, len), pose, summary);
                     }
                 }
                 self.prev_ego = Some(e);
@@ -225,7 +292,54 @@ impl<'a> Builder<'a> {
                     return;
                 }
                 self.last_list_t = t;
-                self.pending.push_back((t, ahead));
+                self.pending.push_back((t, Waiting::Ahead(ahead)));
+            }
+            Event::Scene(t, objects) => {
+                if t == self.last_list_t {
+                    return;
+                }
+                self.last_list_t = t;
+                self.pending.push_back((t, Waiting::Scene(objects)));
+            }
+        }
+    }
+
+    /// An object list with the ego state at its time: objects with poses are matched to the
+    /// ego's path first.
+    fn observe_waiting(
+        &mut self,
+        t: f64,
+        w: Waiting,
+        st: (f64, f64, i64, f64),
+        pose: Option<Pose>,
+        summary: &mut SourceSummary,
+    ) {
+        match w {
+            Waiting::Ahead(a) => self.observe(t, &a, st, summary),
+            Waiting::Scene(objects) => {
+                let Some(g) = &mut self.geo else { return };
+                let frame = g.list_frame.or_else(|| {
+                    let (world, own) = g.ego_frames.as_ref()?;
+                    let f = objects.frame.as_str();
+                    if f == own || f == "base_link" {
+                        Some(ListFrame::Ego)
+                    } else if f == world {
+                        Some(ListFrame::World)
+                    } else {
+                        None
+                    }
+                });
+                let (Some(frame), Some(pose)) = (frame, pose) else {
+                    g.unknown_frame.0 += 1;
+                    if g.unknown_frame.1.is_empty() {
+                        g.unknown_frame.1 = objects.frame.clone();
+                    }
+                    return;
+                };
+                g.lists[usize::from(frame == ListFrame::Ego)] += 1;
+                let ahead =
+                    geometry::candidates(&objects, frame, &pose, st.0, &g.corridor, &mut g.tally);
+                self.observe(t, &ahead, st, summary);
             }
         }
     }
@@ -276,6 +390,7 @@ impl<'a> Builder<'a> {
                 bad: false,
                 k: 1,
                 smp: Samples::default(),
+                derive: self.geo.is_some(),
             };
             Self::emit(&mut r, o.t, &o, &o, 0.0);
             self.run = Some(r);
@@ -313,7 +428,10 @@ impl<'a> Builder<'a> {
             f(x0.a_lead, x1.a_lead),
             f(x0.gap, x1.gap),
         ];
-        if !vals.iter().all(|x| x.is_finite()) {
+        // ROS logs: missing accelerations and leader speeds are differentiated when the pair
+        // ends; the speed and the gap must be there.
+        let complete = vals.iter().all(|x| x.is_finite());
+        if !(complete || r.derive && v.is_finite() && vals[4].is_finite()) {
             r.bad = true;
         }
         let s = &mut r.smp;
@@ -329,9 +447,28 @@ impl<'a> Builder<'a> {
     }
 
     pub(super) fn end_run(&mut self, summary: &mut SourceSummary) {
-        let Some(r) = self.run.take() else {
+        let Some(mut r) = self.run.take() else {
             return;
         };
+        if r.derive
+            && !r.bad
+            && let Some(g) = &mut self.geo
+        {
+            let d = derive_missing(&mut r.smp, self.dt);
+            for (x, y) in g.derived.iter_mut().zip(d) {
+                *x += y;
+            }
+            if !r
+                .smp
+                .a_foll
+                .iter()
+                .chain(&r.smp.v_lead)
+                .all(|x| x.is_finite())
+                || !r.smp.a_lead.iter().all(|x| x.is_some_and(f64::is_finite))
+            {
+                r.bad = true;
+            }
+        }
         let span = r.last.t - r.t0;
         let period = if r.n > 1 {
             span / (r.n - 1) as f64
@@ -360,15 +497,15 @@ impl<'a> Builder<'a> {
     }
 
     /// Drains the buffer, closes the last run and returns the pairs.
-    pub(super) fn finish(mut self, summary: &mut SourceSummary) -> Vec<Pair> {
+    pub(super) fn finish(mut self, summary: &mut SourceSummary) -> (Vec<Pair>, Option<Geo>) {
         while let Some(q) = self.heap.pop() {
             self.process(q.3, summary);
         }
         // Object lists at the time of the last ego state still have their ego state.
         if let Some(p) = self.prev_ego.clone() {
-            while let Some((t, ahead)) = self.pending.pop_front() {
+            while let Some((t, w)) = self.pending.pop_front() {
                 if t == p.t {
-                    self.observe(t, &ahead, (p.v, p.a, p.lane, p.len), summary);
+                    self.observe_waiting(t, w, (p.v, p.a, p.lane, p.len), p.pose, summary);
                 }
             }
         }
@@ -383,6 +520,79 @@ impl<'a> Builder<'a> {
                 self.late, self.opts.reorder_window_s
             ));
         }
-        self.pairs
+        (self.pairs, self.geo)
     }
+}
+
+/// Half-width of the differentiation window, s: a local linear fit over ±0.25 s of samples
+/// (a first-order Savitzky–Golay derivative; one sample either side at 5 Hz).
+pub(super) const DERIVATIVE_HALF_WINDOW_S: f64 = 0.25;
+
+/// The slope of `y` (sampled every `dt`) at every sample: least squares over the centred
+/// window of ±[`DERIVATIVE_HALF_WINDOW_S`], narrowed symmetrically at the ends, and a one-sided
+/// second-order difference at the first and last sample.
+pub(super) fn slope(y: &[f64], dt: f64) -> Vec<f64> {
+    let n = y.len();
+    let h = ((DERIVATIVE_HALF_WINDOW_S / dt).round() as usize).max(1);
+    (0..n)
+        .map(|i| {
+            if n < 2 {
+                return f64::NAN;
+            }
+            let m = h.min(i).min(n - 1 - i);
+            if m == 0 {
+                // One-sided, second order where three samples exist.
+                return match (i == 0, n) {
+                    (true, 2) => (y[1] - y[0]) / dt,
+                    (false, 2) => (y[1] - y[0]) / dt,
+                    (true, _) => (-3.0 * y[0] + 4.0 * y[1] - y[2]) / (2.0 * dt),
+                    (false, _) => (3.0 * y[n - 1] - 4.0 * y[n - 2] + y[n - 3]) / (2.0 * dt),
+                };
+            }
+            let (mut num, mut den) = (0.0, 0.0);
+            for k in 1..=m {
+                num += k as f64 * (y[i + k] - y[i - k]);
+                den += 2.0 * (k * k) as f64;
+            }
+            num / (den * dt)
+        })
+        .collect()
+}
+
+/// Fills what a ROS log did not carry: the ego's acceleration from its speed, the leader's
+/// speed from the ego's speed and the gap's rate (v_lead = v_foll + d gap/dt), the leader's
+/// acceleration from its speed. Returns how many samples of each were filled.
+pub(super) fn derive_missing(s: &mut Samples, dt: f64) -> [usize; 3] {
+    let mut filled = [0; 3];
+    if s.a_foll.iter().any(|x| !x.is_finite()) {
+        let d = slope(&s.v_foll, dt);
+        for (a, d) in s.a_foll.iter_mut().zip(d) {
+            if !a.is_finite() {
+                *a = d;
+                filled[0] += 1;
+            }
+        }
+    }
+    if s.v_lead.iter().any(|x| !x.is_finite()) {
+        let d = slope(&s.gap, dt);
+        for ((vl, v), d) in s.v_lead.iter_mut().zip(&s.v_foll).zip(d) {
+            if !vl.is_finite() {
+                *vl = v + d;
+                filled[1] += 1;
+            }
+        }
+    }
+    if s.a_lead.iter().any(|x| !x.is_some_and(f64::is_finite)) {
+        let d = slope(&s.v_lead, dt);
+        for (al, d) in s.a_lead.iter_mut().zip(d) {
+            if !al.is_some_and(f64::is_finite) {
+                *al = Some(d);
+                filled[2] += 1;
+            }
+        }
+    }
+    for ((dv, v), vl) in s.dv.iter_mut().zip(&s.v_foll).zip(&s.v_lead) {
+        *dv = v - vl;
+    }
+    filled
 }

@@ -115,6 +115,22 @@ pub struct FieldMap {
     /// TrackedObject fields: track_id, class, lane_id, in_ego_lane, gap, speed, accel, length.
     #[serde(default)]
     pub object: std::collections::BTreeMap<String, String>,
+    /// ROS logs: layouts of message types that are not built in, by type name
+    /// (`{"my_msgs/msg/Tracks": {"objects": {...field paths...}}}`, schemas/fleet.md).
+    #[serde(default)]
+    pub ros_types: std::collections::BTreeMap<String, super::ros::MappedLayout>,
+    /// ROS logs: the frame object lists are in, when their frame ids do not say
+    /// (`world`: the ego pose's frame; `ego`: the ego's own frame).
+    #[serde(default)]
+    pub objects_frame: Option<ObjectsFrame>,
+}
+
+/// The frame of a ROS log's object lists.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObjectsFrame {
+    World,
+    Ego,
 }
 
 impl FieldMap {

@@ -5,25 +5,40 @@
 
 mod builder;
 mod decode;
+pub mod geometry;
+pub mod ros;
+pub mod ros2_writer;
 mod schema;
+pub mod vehicle;
 pub mod writer;
 
-use builder::{Ahead, Builder, Ego, Event};
+use builder::{Ahead, Builder, Ego, Event, Geo};
 pub use decode::FieldMap;
 use decode::{Decoder, Msg, decode, decoder_for};
 pub use schema::{EGO_JSON_SCHEMA, OBJECTS_JSON_SCHEMA, PACKAGE, file_descriptor_set};
 
+use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
 use super::mcap_file::{FileInfo, MessageRef, read_mcap};
 use crate::pairs::{Pair, SourceSummary};
 use crate::{Error, Result};
+use ros::layout::{Extracted, Role};
+
+/// Topics of cf-scan's own fleet format when none are given.
+pub const OWN_EGO_TOPIC: &str = "/ego/state";
+pub const OWN_OBJECTS_TOPIC: &str = "/perception/objects";
 
 /// Options for reading fleet logs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FleetOptions {
-    pub ego_topic: String,
-    pub objects_topic: String,
+    /// Ego topic; `None`: `/ego/state` in cf-scan's format, found by message type in ROS logs.
+    pub ego_topic: Option<String>,
+    /// Object topic; `None`: `/perception/objects`, or found by message type in ROS logs.
+    pub objects_topic: Option<String>,
+    /// ROS logs: the ego-acceleration topic; `None`: found by message type (else the speed is
+    /// differentiated).
+    pub accel_topic: Option<String>,
     /// A chunk whose CRC does not match is an error rather than skipped with a warning.
     pub strict: bool,
     /// Longest hole in time inside a pair, s; longer holes split it.
@@ -33,17 +48,40 @@ pub struct FleetOptions {
     /// How far out of time order messages may come, s of log time (messages are merged by time
     /// in a buffer this long; later ones are counted and dropped).
     pub reorder_window_s: f64,
+    /// ROS logs: the lane corridor and leader classes.
+    pub corridor: geometry::Corridor,
+    /// ROS logs: the ego's dimensions when the log has no `vehicle_info` metadata.
+    pub vehicle: Option<vehicle::VehicleInfo>,
 }
 
 impl Default for FleetOptions {
     fn default() -> Self {
         FleetOptions {
-            ego_topic: "/ego/state".into(),
-            objects_topic: "/perception/objects".into(),
+            ego_topic: None,
+            objects_topic: None,
+            accel_topic: None,
             strict: false,
             max_hole_s: 0.5,
             fields: FieldMap::default(),
             reorder_window_s: 60.0,
+            corridor: Default::default(),
+            vehicle: None,
+        }
+    }
+}
+
+impl FleetOptions {
+    fn own_ego(&self) -> &str {
+        self.ego_topic.as_deref().unwrap_or(OWN_EGO_TOPIC)
+    }
+    fn own_objects(&self) -> &str {
+        self.objects_topic.as_deref().unwrap_or(OWN_OBJECTS_TOPIC)
+    }
+    fn wanted(&self, role: Role) -> Option<&str> {
+        match role {
+            Role::Ego => self.ego_topic.as_deref(),
+            Role::Accel => self.accel_topic.as_deref(),
+            Role::Objects => self.objects_topic.as_deref(),
         }
     }
 }
@@ -56,6 +94,21 @@ pub struct FleetRead {
     pub info: FileInfo,
     pub ego_messages: usize,
     pub object_messages: usize,
+}
+
+/// How one channel is read.
+enum Chan {
+    Own { d: Decoder, ego: bool },
+    Ros(Box<ros::RosChannel>),
+    Skip,
+}
+
+/// The ROS channels chosen per role, and what else was seen.
+#[derive(Default)]
+struct RosRoles {
+    chosen: BTreeMap<Role, (u16, String, String)>,
+    others: Vec<String>,
+    unreadable: Vec<String>,
 }
 
 /// Reads one fleet log and extracts its pairs.
@@ -76,7 +129,9 @@ pub fn read_fleet(
     summary.declare(&["non_finite", "too_short"]);
     let mut b = Builder::new(path, &stem, opts, extract);
     let mut vehicle: Option<String> = None;
-    let mut decoders: std::collections::HashMap<u16, Decoder> = Default::default();
+    let mut chans: HashMap<u16, Chan> = Default::default();
+    let mut roles = RosRoles::default();
+    let mut ros_wire: Option<&'static str> = None;
     let mut bad: (usize, Option<String>) = (0, None);
     let mut note_bad = |why: String, t: u64| {
         bad.0 += 1;
@@ -85,56 +140,127 @@ pub fn read_fleet(
         }
     };
     let info = read_mcap(path, opts.strict, &mut |m: &MessageRef| {
-        let is_ego = m.channel.topic == opts.ego_topic;
-        if !is_ego && m.channel.topic != opts.objects_topic {
-            return Ok(());
-        }
-        let d = decoders
+        let ch = chans
             .entry(m.channel.id)
-            .or_insert_with(|| decoder_for(m));
-        let msg = match decode(d, m.data) {
-            Ok(x) => x,
-            Err(why) => {
-                note_bad(why, m.log_time);
-                return Ok(());
+            .or_insert_with(|| open_channel(m, opts, &mut roles));
+        match ch {
+            Chan::Skip => Ok(()),
+            Chan::Ros(rc) => {
+                if ros_wire.is_none() {
+                    ros_wire = Some(if m.channel.message_encoding == "ros1" {
+                        "mcap-ros1"
+                    } else {
+                        "mcap-ros2"
+                    });
+                    b.geo = Some(Geo {
+                        corridor: opts.corridor.clone(),
+                        list_frame: opts.fields.objects_frame.map(|f| match f {
+                            decode::ObjectsFrame::World => geometry::ListFrame::World,
+                            decode::ObjectsFrame::Ego => geometry::ListFrame::Ego,
+                        }),
+                        ..Default::default()
+                    });
+                }
+                let x = match rc.read(m.data) {
+                    Ok(x) => x,
+                    Err(why) => {
+                        note_bad(
+                            format!("{} on `{}`: {why}", rc.type_name, m.channel.topic),
+                            m.log_time,
+                        );
+                        return Ok(());
+                    }
+                };
+                let t_of = |s: Option<i64>| s.map_or(m.log_time as f64 * 1e-9, |s| s as f64 * 1e-9);
+                match x {
+                    Extracted::Ego(e) => {
+                        if let Some(g) = &mut b.geo
+                            && g.ego_frames.is_none()
+                        {
+                            g.ego_frames = Some((e.frame.clone(), e.child_frame.clone()));
+                        }
+                        b.push(
+                            Event::Ego(Ego {
+                                t: t_of(e.stamp_ns),
+                                v: e.v,
+                                a: f64::NAN,
+                                lane: 0,
+                                len: f64::NAN,
+                                pose: Some(geometry::Pose {
+                                    x: e.x,
+                                    y: e.y,
+                                    yaw: e.yaw,
+                                    yaw_rate: e.yaw_rate,
+                                }),
+                            }),
+                            &mut summary,
+                        );
+                    }
+                    Extracted::Accel(stamp, a) => {
+                        b.push(Event::Accel(t_of(stamp), a), &mut summary)
+                    }
+                    Extracted::Objects(o) => {
+                        let t = t_of(o.stamp_ns);
+                        b.push(Event::Scene(t, o), &mut summary);
+                    }
+                }
+                Ok(())
             }
-        };
-        let fm = &opts.fields;
-        let (e, l, ob) = (&fm.ego, &fm.object_list, &fm.object);
-        let n = FieldMap::name;
-        let stamp_field = if is_ego {
-            n(e, "stamp_ns")
-        } else {
-            n(l, "stamp_ns")
-        };
-        let stamp = msg.i64(stamp_field).filter(|s| *s != 0);
-        let t = stamp.map_or(m.log_time as f64 * 1e-9, |s| s as f64 * 1e-9);
-        if is_ego {
-            let ego = match ego_state(&msg, e, t) {
-                Ok(x) => x,
-                Err(why) => {
-                    note_bad(why, m.log_time);
+            Chan::Own { d, ego: is_ego } => {
+                if ros_wire.is_some() {
                     return Ok(());
                 }
-            };
-            if vehicle.is_none() {
-                vehicle = msg.string(n(e, "vehicle_id")).filter(|s| !s.is_empty());
-                if let Some(v) = &vehicle {
-                    b.name = v.clone();
+                let is_ego = *is_ego;
+                let msg = match decode(d, m.data) {
+                    Ok(x) => x,
+                    Err(why) => {
+                        note_bad(why, m.log_time);
+                        return Ok(());
+                    }
+                };
+                let fm = &opts.fields;
+                let (e, l, ob) = (&fm.ego, &fm.object_list, &fm.object);
+                let n = FieldMap::name;
+                let stamp_field = if is_ego {
+                    n(e, "stamp_ns")
+                } else {
+                    n(l, "stamp_ns")
+                };
+                let stamp = msg.i64(stamp_field).filter(|s| *s != 0);
+                let t = stamp.map_or(m.log_time as f64 * 1e-9, |s| s as f64 * 1e-9);
+                if is_ego {
+                    let ego = match ego_state(&msg, e, t) {
+                        Ok(x) => x,
+                        Err(why) => {
+                            note_bad(why, m.log_time);
+                            return Ok(());
+                        }
+                    };
+                    if vehicle.is_none() {
+                        vehicle = msg.string(n(e, "vehicle_id")).filter(|s| !s.is_empty());
+                        if let Some(v) = &vehicle {
+                            b.name = v.clone();
+                        }
+                    }
+                    b.push(Event::Ego(ego), &mut summary);
+                } else {
+                    let (ahead, bad_objects) = objects_ahead(&msg, l, ob);
+                    for why in bad_objects {
+                        note_bad(why, m.log_time);
+                    }
+                    b.push(Event::List(t, ahead), &mut summary);
                 }
+                Ok(())
             }
-            b.push(Event::Ego(ego), &mut summary);
-        } else {
-            let (ahead, bad_objects) = objects_ahead(&msg, l, ob);
-            for why in bad_objects {
-                note_bad(why, m.log_time);
-            }
-            b.push(Event::List(t, ahead), &mut summary);
         }
-        Ok(())
     })?;
     let (ego_messages, object_messages) = (b.ego_messages, b.object_messages);
-    check_topics(path, &info, opts)?;
+    let is_ros = ros_wire.is_some();
+    if !is_ros {
+        check_topics(path, &info, opts, &roles)?;
+    } else {
+        check_ros_roles(path, &roles)?;
+    }
     if ego_messages == 0 && bad.0 > 0 {
         return Err(Error::input(
             path,
@@ -157,7 +283,18 @@ pub fn read_fleet(
             bad.1.clone().unwrap_or_default()
         ));
     }
-    let pairs = b.finish(&mut summary);
+    let (mut pairs, geo) = b.finish(&mut summary);
+    if let (Some(layout), Some(g)) = (ros_wire, geo) {
+        summary.layout = layout.into();
+        let v = ros_vehicle(path, &info, opts, &mut summary);
+        for p in &mut pairs {
+            for x in &mut p.samples.gap {
+                *x -= v.front();
+            }
+            p.len_foll = Some(v.length());
+        }
+        ros_notes(&mut summary, &roles, &g, &v);
+    }
     summary.pairs = pairs.len();
     summary.frames = pairs.iter().map(|p| p.samples.len()).sum();
     Ok(FleetRead {
@@ -167,6 +304,160 @@ pub fn read_fleet(
         ego_messages,
         object_messages,
     })
+}
+
+/// Decides how a channel is read when its first message arrives.
+fn open_channel(m: &MessageRef, opts: &FleetOptions, roles: &mut RosRoles) -> Chan {
+    let topic = &m.channel.topic;
+    if ros::is_ros(&m.channel.message_encoding) {
+        return match ros::channel_for(m, &opts.fields.ros_types) {
+            Ok(Some(rc)) => {
+                let role = rc.role;
+                let wanted = opts.wanted(role);
+                let take = match wanted {
+                    Some(w) => w == topic,
+                    None => !roles.chosen.contains_key(&role),
+                };
+                if take {
+                    roles
+                        .chosen
+                        .insert(role, (m.channel.id, topic.clone(), rc.type_name.clone()));
+                    Chan::Ros(Box::new(rc))
+                } else {
+                    roles.others.push(format!("`{topic}` ({})", rc.type_name));
+                    Chan::Skip
+                }
+            }
+            Ok(None) => Chan::Skip,
+            Err(why) => {
+                roles.unreadable.push(format!("`{topic}`: {why}"));
+                Chan::Skip
+            }
+        };
+    }
+    let ego = topic == opts.own_ego();
+    if ego || topic == opts.own_objects() {
+        Chan::Own {
+            d: decoder_for(m),
+            ego,
+        }
+    } else {
+        Chan::Skip
+    }
+}
+
+/// An error unless a ROS log has an ego and an object channel.
+fn check_ros_roles(path: &Path, roles: &RosRoles) -> Result<()> {
+    let mut missing = Vec::new();
+    for (role, types) in [
+        (Role::Ego, "nav_msgs/msg/Odometry"),
+        (
+            Role::Objects,
+            "autoware_perception_msgs/msg/TrackedObjects or PredictedObjects, derived_object_msgs/msg/ObjectArray, vision_msgs/msg/Detection3DArray",
+        ),
+    ] {
+        if !roles.chosen.contains_key(&role) {
+            missing.push(format!("no {} topic (known types: {types})", role.name()));
+        }
+    }
+    if missing.is_empty() {
+        return Ok(());
+    }
+    let mut why = missing.join("; ");
+    if !roles.unreadable.is_empty() {
+        why.push_str(&format!("; unreadable: {}", roles.unreadable.join("; ")));
+    }
+    Err(Error::input(
+        path,
+        format!("no car-following topics: {why}"),
+    ))
+}
+
+/// The ego's dimensions of a ROS log: the log's `vehicle_info` metadata, else the options,
+/// else Autoware's sample vehicle; the summary says which.
+fn ros_vehicle(
+    path: &Path,
+    info: &FileInfo,
+    opts: &FleetOptions,
+    summary: &mut SourceSummary,
+) -> vehicle::VehicleInfo {
+    let from_log = info
+        .metadata_records
+        .iter()
+        .find(|(n, _)| n == "vehicle_info")
+        .map(|(_, p)| vehicle::VehicleInfo::from_params(p, "log"));
+    match from_log {
+        Some(Ok(v)) => return v,
+        Some(Err(e)) => summary.notes.push(format!(
+            "{}: the `vehicle_info` metadata record is not usable ({e}); using the given dimensions",
+            path.display()
+        )),
+        None => {}
+    }
+    opts.vehicle
+        .clone()
+        .unwrap_or_else(vehicle::VehicleInfo::fallback)
+}
+
+fn ros_notes(summary: &mut SourceSummary, roles: &RosRoles, g: &Geo, v: &vehicle::VehicleInfo) {
+    let n = &mut summary.notes;
+    for (role, (_, topic, ty)) in &roles.chosen {
+        n.push(format!("{}: `{topic}` ({ty})", role.name()));
+    }
+    if !roles.others.is_empty() {
+        n.push(format!(
+            "also present, not used (choose with --ego-topic / --objects-topic / --accel-topic): {}",
+            roles.others.join(", ")
+        ));
+    }
+    for u in &roles.unreadable {
+        n.push(format!("unreadable channel {u}"));
+    }
+    n.push(format!(
+        "ego dimensions from {}: base_link to front bumper {:.3} m, length {:.3} m",
+        v.source,
+        v.front(),
+        v.length()
+    ));
+    if let Some((world, own)) = &g.ego_frames {
+        n.push(format!(
+            "frames: ego pose in `{world}`, ego frame `{own}`; object lists in the world frame: {}, in the ego frame: {}",
+            g.lists[0], g.lists[1]
+        ));
+    }
+    if g.unknown_frame.0 > 0 {
+        n.push(format!(
+            "{} object lists in frame `{}`, neither the ego's world nor its own frame: not used (set `objects_frame` in the mapping)",
+            g.unknown_frame.0, g.unknown_frame.1
+        ));
+    }
+    let t = &g.tally;
+    n.push(format!(
+        "objects: {} seen; {} not a leader class, {} behind or beyond {} m, {} outside the {} m corridor, {} oncoming; {} candidates",
+        t.objects,
+        t.class,
+        t.behind_or_out_of_range,
+        g.corridor.range,
+        t.outside_corridor,
+        g.corridor.lane_width,
+        t.oncoming,
+        t.candidates
+    ));
+    let [ea, vl, al] = g.derived;
+    n.push(if g.accel_measured > 0 && ea == 0 {
+        "ego acceleration: from the acceleration topic (latest value at or before each pose)".to_string()
+    } else {
+        format!(
+            "ego acceleration: {ea} pair frames differentiated from the speed (local linear fit over ±{} s, Savitzky-Golay order 1); {} poses had a measured one",
+            builder::DERIVATIVE_HALF_WINDOW_S,
+            g.accel_measured
+        )
+    });
+    if vl + al > 0 {
+        n.push(format!(
+            "leader: {vl} speeds from the ego speed and the gap's rate, {al} accelerations differentiated from the leader speed (the same filter)"
+        ));
+    }
 }
 
 type Fields = std::collections::BTreeMap<String, String>;
@@ -187,6 +478,7 @@ fn ego_state(msg: &Msg, e: &Fields, t: f64) -> std::result::Result<Ego, String> 
         a,
         lane: msg.i64(n(e, "lane_id")).unwrap_or(0),
         len: msg.f64(n(e, "length")).unwrap_or(f64::NAN),
+        pose: None,
     })
 }
 
@@ -222,19 +514,24 @@ fn objects_ahead(msg: &Msg, l: &Fields, ob: &Fields) -> (Vec<Ahead>, Vec<String>
 }
 
 /// An error unless the log has both car-following topics.
-fn check_topics(path: &Path, info: &FileInfo, opts: &FleetOptions) -> Result<()> {
-    let has_ego = info.channels.values().any(|c| c.topic == opts.ego_topic);
+fn check_topics(path: &Path, info: &FileInfo, opts: &FleetOptions, roles: &RosRoles) -> Result<()> {
+    let has_ego = info.channels.values().any(|c| c.topic == opts.own_ego());
     let has_obj = info
         .channels
         .values()
-        .any(|c| c.topic == opts.objects_topic);
+        .any(|c| c.topic == opts.own_objects());
     if !has_ego || !has_obj {
         return Err(Error::input(
             path,
             format!(
-                "no car-following topics: needs `{}` and `{}`, the file has {}",
-                opts.ego_topic,
-                opts.objects_topic,
+                "no car-following topics: needs `{}` and `{}`, or ROS messages of known types{}; the file has {}",
+                opts.own_ego(),
+                opts.own_objects(),
+                if roles.unreadable.is_empty() {
+                    String::new()
+                } else {
+                    format!(" (unreadable: {})", roles.unreadable.join("; "))
+                },
                 if info.channels.is_empty() {
                     "no channels".to_string()
                 } else {
@@ -264,13 +561,58 @@ fn trailing_number(name: &str) -> Option<i64> {
 }
 
 /// Describes an MCAP file for `cf-scan inspect`: one JSON object with `file`, `message_count`,
-/// `start_time_ns`, `end_time_ns`, `channels`, `attachments`, `metadata`, `car_following` and
-/// `error` (null, or why the file could not be read), plus `chunks`, `compressions`,
-/// `has_summary`, `truncated` and `warnings`.
+/// `start_time_ns`, `end_time_ns`, `channels` (each with the `role` cf-scan gives it, if any),
+/// `attachments`, `metadata`, `car_following`, `ros` (the ROS topics recognised per role, their
+/// types and frame ids) and `error` (null, or why the file could not be read), plus `chunks`,
+/// `compressions`, `has_summary`, `truncated` and `warnings`.
 pub fn inspect_mcap(path: &Path, opts: &FleetOptions) -> serde_json::Value {
-    match read_mcap(path, opts.strict, &mut |_| Ok(())) {
+    let mut roles = RosRoles::default();
+    let mut seen: HashMap<u16, Option<Role>> = HashMap::new();
+    let mut frames: BTreeMap<u16, serde_json::Value> = BTreeMap::new();
+    let res = read_mcap(path, opts.strict, &mut |m: &MessageRef| {
+        if seen.contains_key(&m.channel.id) {
+            return Ok(());
+        }
+        let ch = open_channel(m, opts, &mut roles);
+        let role = match &ch {
+            Chan::Ros(rc) => {
+                let f = match rc.read(m.data) {
+                    Ok(Extracted::Ego(e)) => {
+                        serde_json::json!({"frame_id": e.frame, "child_frame_id": e.child_frame})
+                    }
+                    Ok(Extracted::Objects(o)) => {
+                        serde_json::json!({"frame_id": o.frame, "objects_in_first_message": o.objects.len()})
+                    }
+                    Ok(Extracted::Accel(..)) => serde_json::json!({}),
+                    Err(e) => serde_json::json!({"error": e}),
+                };
+                frames.insert(m.channel.id, f);
+                Some(rc.role)
+            }
+            _ => None,
+        };
+        seen.insert(m.channel.id, role);
+        Ok(())
+    });
+    match res {
         Ok(info) => {
             let has = |t: &str| info.channels.values().any(|c| c.topic == t);
+            let own = has(opts.own_ego()) && has(opts.own_objects());
+            let ros_ok =
+                roles.chosen.contains_key(&Role::Ego) && roles.chosen.contains_key(&Role::Objects);
+            let ros: serde_json::Map<String, serde_json::Value> = roles
+                .chosen
+                .iter()
+                .map(|(role, (id, topic, ty))| {
+                    let mut o = serde_json::json!({"topic": topic, "type": ty});
+                    if let Some(serde_json::Value::Object(f)) = frames.get(id) {
+                        for (k, v) in f {
+                            o[k] = v.clone();
+                        }
+                    }
+                    (role.name().replace(' ', "_"), o)
+                })
+                .collect();
             serde_json::json!({
                 "file": path,
                 "message_count": info.message_count,
@@ -283,6 +625,12 @@ pub fn inspect_mcap(path: &Path, opts: &FleetOptions) -> serde_json::Value {
                     "schema_name": c.schema_name,
                     "schema_encoding": c.schema_encoding,
                     "message_count": c.message_count,
+                    "role": match seen.get(&c.id) {
+                        Some(Some(r)) if roles.chosen.get(r).is_some_and(|x| x.0 == c.id) => serde_json::json!(r.name()),
+                        _ if own && c.topic == opts.own_ego() => serde_json::json!("ego"),
+                        _ if own && c.topic == opts.own_objects() => serde_json::json!("objects"),
+                        _ => serde_json::Value::Null,
+                    },
                 })).collect::<Vec<_>>(),
                 "schemas": info.schemas.values().map(|s| serde_json::json!({
                     "id": s.id, "name": s.name, "encoding": s.encoding, "bytes": s.data.len(),
@@ -294,7 +642,11 @@ pub fn inspect_mcap(path: &Path, opts: &FleetOptions) -> serde_json::Value {
                 "has_summary": info.has_summary,
                 "truncated": info.truncated,
                 "warnings": info.warnings,
-                "car_following": has(&opts.ego_topic) && has(&opts.objects_topic),
+                "car_following": own || ros_ok,
+                "ros": ros,
+                "ros_not_used": roles.others,
+                "ros_unreadable": roles.unreadable,
+                "vehicle_info": info.metadata_records.iter().find(|(n, _)| n == "vehicle_info").map(|(_, p)| p),
                 "error": serde_json::Value::Null,
             })
         }
