@@ -1,9 +1,11 @@
-//! Benchmark: reading and decoding a large fleet log (MCAP, protobuf).
+//! Benchmark: reading and decoding a large fleet log (MCAP), cf-scan's protobuf format and ROS 2.
 //!
 //! `cargo run --release --example bench_fleet [-- MEGABYTES]` (default 1100) writes a synthetic
-//! drive of the given size (ego state and 8 tracked objects at 25 Hz, protobuf, uncompressed
-//! 1 MiB chunks, as a recorder without compression writes it) to a temporary file, then, each in
-//! a fresh process so that peak memory (VmHWM) belongs to that phase alone:
+//! drive of the given size (ego state and 8 tracked objects at 25 Hz, uncompressed 1 MiB chunks,
+//! as a recorder without compression writes it) to a temporary file, once in cf-scan's protobuf
+//! format and once as a ROS 2 bag (CDR: Odometry, AccelWithCovarianceStamped and Autoware
+//! TrackedObjects in the map frame, the leader found from geometry), then, each in a fresh
+//! process so that peak memory (VmHWM) belongs to that phase alone:
 //! - `scan`: the record pass alone (framing, chunk CRCs), MB/s and messages/s;
 //! - `fleet`: the whole fleet read (decoding every message, leader choice, pairs at 5 Hz).
 //!
@@ -120,6 +122,108 @@ fn write_log(path: &Path, megabytes: u64) -> (u64, f64) {
     (2 * k, t0.elapsed().as_secs_f64())
 }
 
+/// The same drive as a ROS 2 bag: the ego on a straight road at x(t), its leader 30 ± 5 m
+/// ahead in its lane, 7 cars in the lanes either side.
+fn write_ros2_log(path: &Path, megabytes: u64) -> (u64, f64) {
+    use cf_scan::ingest::fleet::ros::schema::{Schema, Wire};
+    use cf_scan::ingest::fleet::ros::write::encode;
+    use cf_scan::ingest::fleet::ros2_writer::{ACCEL, ODOMETRY, TRACKED_OBJECTS};
+    use serde_json::json;
+    let f = BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut w = mcap::WriteOptions::new()
+        .compression(None)
+        .chunk_size(Some(1 << 20))
+        .create(f)
+        .unwrap();
+    let info: BTreeMap<String, String> = [
+        ("wheel_base", "2.8"),
+        ("front_overhang", "0.9"),
+        ("rear_overhang", "0.9"),
+    ]
+    .iter()
+    .map(|(k, v)| (k.to_string(), v.to_string()))
+    .collect();
+    w.write_metadata(&mcap::records::Metadata {
+        name: "vehicle_info".into(),
+        metadata: info,
+    })
+    .unwrap();
+    let mut chans = Vec::new();
+    let mut schemas = Vec::new();
+    for (topic, ty, text) in [
+        (
+            "/localization/kinematic_state",
+            "nav_msgs/msg/Odometry",
+            ODOMETRY,
+        ),
+        (
+            "/localization/acceleration",
+            "geometry_msgs/msg/AccelWithCovarianceStamped",
+            ACCEL,
+        ),
+        (
+            "/perception/object_recognition/tracking/objects",
+            "autoware_perception_msgs/msg/TrackedObjects",
+            TRACKED_OBJECTS,
+        ),
+    ] {
+        let sid = w.add_schema(ty, "ros2msg", text.as_bytes()).unwrap();
+        chans.push(w.add_channel(sid, topic, "cdr", &BTreeMap::new()).unwrap());
+        schemas.push(Schema::compile(ty, text, Wire::Cdr).unwrap());
+    }
+    let target = megabytes * 1_000_000;
+    let t0 = Instant::now();
+    let (mut k, mut written, mut x) = (0u64, 0u64, 0.0f64);
+    while written < target {
+        let t = k as f64 * 0.04;
+        let ns = k * 40_000_000;
+        let v = 25.0 + 5.0 * (t / 60.0).sin();
+        x += v * 0.04;
+        let header = |f: &str| json!({"stamp": {"sec": ns / 1_000_000_000, "nanosec": ns % 1_000_000_000}, "frame_id": f});
+        let odom = json!({"header": header("map"), "child_frame_id": "base_link",
+            "pose": {"pose": {"position": {"x": x}, "orientation": {"w": 1.0}}},
+            "twist": {"twist": {"linear": {"x": v}}}});
+        let acc = json!({"header": header("base_link"), "accel": {"accel": {"linear": {"x": 5.0 / 60.0 * (t / 60.0).cos()}}}});
+        let objs: Vec<serde_json::Value> = (0..8u64)
+            .map(|j| {
+                let track = if j == 0 { 1 + k / 2250 } else { 1000 + j };
+                let (dx, y) = if j == 0 {
+                    (3.7 + 30.0 + 5.0 * (t / 20.0).sin() + 2.25, 0.0)
+                } else {
+                    (-40.0 + 12.0 * j as f64, if j % 2 == 0 { 3.5 } else { -3.5 })
+                };
+                let mut uuid = [0u8; 16];
+                uuid[..8].copy_from_slice(&track.to_le_bytes());
+                json!({"object_id": {"uuid": uuid.to_vec()}, "existence_probability": 1.0,
+                    "classification": [{"label": 1, "probability": 1.0}],
+                    "kinematics": {"pose_with_covariance": {"pose": {"position": {"x": x + dx, "y": y}, "orientation": {"w": 1.0}}},
+                        "twist_with_covariance": {"twist": {"linear": {"x": v + 0.5 * (t / 20.0).cos()}}},
+                        "acceleration_with_covariance": {"accel": {"linear": {"x": 0.1}}},
+                        "orientation_availability": 2},
+                    "shape": {"type": 0, "dimensions": {"x": 4.5, "y": 1.8, "z": 1.5}}})
+            })
+            .collect();
+        let list = json!({"header": header("map"), "objects": objs});
+        for (i, m) in [odom, acc, list].iter().enumerate() {
+            let data = encode(&schemas[i], m).unwrap();
+            written += data.len() as u64 + 31;
+            w.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: chans[i],
+                    sequence: k as u32,
+                    log_time: ns,
+                    publish_time: ns,
+                },
+                &data,
+            )
+            .unwrap();
+        }
+        k += 1;
+    }
+    w.finish().unwrap();
+    (3 * k, t0.elapsed().as_secs_f64())
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.len() >= 3 && (args[1] == "scan" || args[1] == "fleet") {
@@ -158,14 +262,25 @@ fn main() {
     let dir = std::env::temp_dir().join(format!("cf-scan-bench-fleet-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let me = std::env::current_exe().unwrap();
-    for size in [mb / 4, mb] {
-        let path = dir.join(format!("drive-{size}.mcap"));
-        let (msgs, s) = write_log(&path, size);
+    for (size, format) in [
+        (mb / 4, "protobuf"),
+        (mb, "protobuf"),
+        (mb / 4, "ros2"),
+        (mb, "ros2"),
+    ] {
+        let path = dir.join(format!("drive-{format}-{size}.mcap"));
+        let (msgs, s, per_instant) = if format == "ros2" {
+            let (m, s) = write_ros2_log(&path, size);
+            (m, s, 3.0)
+        } else {
+            let (m, s) = write_log(&path, size);
+            (m, s, 2.0)
+        };
         println!(
-            "wrote {} ({:.0} MB, {msgs} messages, {:.1} h of driving) in {s:.1} s",
+            "wrote {format} {} ({:.0} MB, {msgs} messages, {:.1} h of driving) in {s:.1} s",
             path.display(),
             std::fs::metadata(&path).unwrap().len() as f64 / 1e6,
-            msgs as f64 / 2.0 / 25.0 / 3600.0
+            msgs as f64 / per_instant / 25.0 / 3600.0
         );
         for mode in ["scan", "fleet"] {
             let o = std::process::Command::new(&me)

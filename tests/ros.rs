@@ -720,3 +720,101 @@ fn highd_as_ros2_gives_the_own_format_pairs() {
         leaders.0.len()
     );
 }
+
+/// A message type cf-scan does not know, read through the mapping file's `ros_types`; a path
+/// the schema lacks is an error that names it.
+#[test]
+fn other_types_through_the_mapping_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let tracks = "std_msgs/Header header
+Track[] tracks
+================================================================================
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+================================================================================
+MSG: my_msgs/Track
+int64 track_id
+uint8 kind
+geometry_msgs/Point center
+geometry_msgs/Vector3 vel
+geometry_msgs/Vector3 size
+================================================================================
+MSG: geometry_msgs/Point
+float64 x
+float64 y
+float64 z
+================================================================================
+MSG: geometry_msgs/Vector3
+float64 x
+float64 y
+float64 z
+";
+    let chans = [
+        Chan {
+            topic: "/odom",
+            ty: "nav_msgs/msg/Odometry",
+            text: ros2_writer::ODOMETRY,
+            wire: Wire::Cdr,
+        },
+        Chan {
+            topic: "/tracks",
+            ty: "my_msgs/msg/Tracks",
+            text: tracks,
+            wire: Wire::Cdr,
+        },
+    ];
+    let mut msgs = Vec::new();
+    for k in 0..=200 {
+        let ns = k as i64 * 100_000_000;
+        let t = k as f64 * 0.1;
+        msgs.push((0, ns, odom(ns, Wire::Cdr, (15.0 * t, 0.0, 0.0), 15.0, 0.0)));
+        let tr = json!({"track_id": 42, "kind": 3, "center": {"x": 15.0 * t + 20.0}, "vel": {"x": 15.0}, "size": {"x": 4.0}});
+        msgs.push((
+            1,
+            ns,
+            json!({"header": {"stamp": stamp(ns, Wire::Cdr), "frame_id": "map"}, "tracks": [tr]}),
+        ));
+    }
+    let log = dir.path().join("custom.mcap");
+    write_log(&log, &chans, &msgs, Some(&AUTOWARE_INFO));
+    let e = read_fleet(&log, &FleetOptions::default(), &ExtractOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("no objects topic") && e.contains("ros_types"),
+        "{e}"
+    );
+    let mapping = |length: &str| {
+        json!({"ros_types": {"my_msgs/msg/Tracks": {"objects": {
+            "stamp": "header.stamp", "frame_id": "header.frame_id", "list": "tracks",
+            "id": "track_id", "class": "kind", "classes": {"map": {"3": "vehicle"}},
+            "position": "center", "velocity": "vel", "velocity_frame": "header", "length": length
+        }}}})
+    };
+    let m = dir.path().join("mapping.json");
+    std::fs::write(&m, mapping("size.x").to_string()).unwrap();
+    let opts = FleetOptions {
+        fields: cf_scan::ingest::fleet::FieldMap::from_file(&m).unwrap(),
+        ..Default::default()
+    };
+    let (pairs, notes) = read(&log, &opts);
+    assert_eq!(pairs.len(), 1, "{notes:?}");
+    assert_eq!(pairs[0].leader_id, Some(42));
+    assert!(
+        pairs[0]
+            .samples
+            .gap
+            .iter()
+            .all(|g| (g - (20.0 - 2.0 - 3.8)).abs() < 1e-9)
+    );
+    std::fs::write(&m, mapping("size.length").to_string()).unwrap();
+    let opts = FleetOptions {
+        fields: cf_scan::ingest::fleet::FieldMap::from_file(&m).unwrap(),
+        ..Default::default()
+    };
+    let e = read_fleet(&log, &opts, &ExtractOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("size.length") && e.contains("`/tracks`"), "{e}");
+}

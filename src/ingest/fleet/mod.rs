@@ -357,7 +357,10 @@ fn check_ros_roles(path: &Path, roles: &RosRoles) -> Result<()> {
         ),
     ] {
         if !roles.chosen.contains_key(&role) {
-            missing.push(format!("no {} topic (known types: {types})", role.name()));
+            missing.push(format!(
+                "no {} topic (known types: {types}; others through `ros_types` in --fleet-mapping)",
+                role.name()
+            ));
         }
     }
     if missing.is_empty() {

@@ -2,6 +2,7 @@
 //! decoded from the schema text each file carries; the standard ego and object types are
 //! recognised by name ([`layout::builtin`]), others through the mapping file.
 
+pub mod idl;
 pub mod layout;
 pub mod schema;
 pub mod wire;
@@ -81,23 +82,25 @@ pub fn channel_for(
     let Some(layout) = layout else {
         return Ok(None);
     };
-    let expected = match wire {
-        Wire::Cdr => "ros2msg",
-        Wire::Ros1 => "ros1msg",
-    };
-    if s.encoding != expected {
-        return Err(if s.encoding == "ros2idl" {
-            format!("`{type_name}`: ros2idl schemas are not read (ros2msg ones are)")
-        } else {
-            format!(
-                "`{type_name}`: schema encoding `{}` with message encoding `{}` (expected `{expected}`)",
-                s.encoding, m.channel.message_encoding
-            )
-        });
-    }
     let text = std::str::from_utf8(&s.data)
         .map_err(|_| format!("`{type_name}`: schema text is not UTF-8"))?;
-    let schema = Schema::compile(&type_name, text, wire)?;
+    let schema = match (wire, s.encoding.as_str()) {
+        (Wire::Cdr, "ros2msg") | (Wire::Ros1, "ros1msg") => {
+            Schema::compile(&type_name, text, wire)?
+        }
+        (Wire::Cdr, "ros2idl") => idl::compile(&type_name, text)?,
+        (_, other) => {
+            return Err(format!(
+                "`{type_name}`: schema encoding `{other}` with message encoding `{}` (expected {})",
+                m.channel.message_encoding,
+                if wire == Wire::Cdr {
+                    "`ros2msg` or `ros2idl`"
+                } else {
+                    "`ros1msg`"
+                }
+            ));
+        }
+    };
     let compiled = Compiled::new(&layout, &schema)
         .map_err(|e| format!("`{type_name}` as {}: {e}", layout.role().name()))?;
     Ok(Some(RosChannel {
