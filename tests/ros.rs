@@ -818,3 +818,55 @@ float64 z
         .to_string();
     assert!(e.contains("size.length") && e.contains("`/tracks`"), "{e}");
 }
+
+/// Wire details checked against bytes laid out by hand (not by cf-scan's encoder): ROS 1
+/// constants-only messages are empty, a CDR empty string may have length 0 or 1, XCDR2 is
+/// refused, and elements of no size cannot expand a message.
+#[test]
+fn wire_details_against_hand_laid_bytes() {
+    // ROS 1: Header (seq, time, empty frame id), a constants-only `Kind` (0 bytes), float64 x.
+    let text = "Header header\nKind kind\nfloat64 x\n================================================================================\nMSG: std_msgs/Header\nuint32 seq\ntime stamp\nstring frame_id\n================================================================================\nMSG: my/Kind\nuint8 CAR=1\n";
+    let s = Schema::compile("my/Thing", text, Wire::Ros1).unwrap();
+    let mut b = Vec::new();
+    b.extend_from_slice(&7u32.to_le_bytes());
+    b.extend_from_slice(&3u32.to_le_bytes());
+    b.extend_from_slice(&5u32.to_le_bytes());
+    b.extend_from_slice(&0u32.to_le_bytes());
+    b.extend_from_slice(&2.5f64.to_le_bytes());
+    let v = decode_named(&s, &b).unwrap();
+    let cf_scan::ingest::fleet::ros::wire::Val::Msg(_, f) = v else {
+        panic!()
+    };
+    assert_eq!(f[2].as_f64(), Some(2.5));
+    // CDR: `string s` then `float64 x` (aligned to 8 from the end of the 4-byte header).
+    let s = Schema::compile("a/msg/S", "string s\nfloat64 x\n", Wire::Cdr).unwrap();
+    for (len, body) in [(0u32, vec![]), (1, vec![0u8])] {
+        let mut b = vec![0, 1, 0, 0];
+        b.extend_from_slice(&len.to_le_bytes());
+        b.extend_from_slice(&body);
+        while (b.len() - 4) % 8 != 0 {
+            b.push(0);
+        }
+        b.extend_from_slice(&(-1.25f64).to_le_bytes());
+        let v = decode_named(&s, &b).unwrap();
+        let cf_scan::ingest::fleet::ros::wire::Val::Msg(_, f) = v else {
+            panic!()
+        };
+        assert_eq!(
+            (f[0].clone(), f[1].as_f64()),
+            (cf_scan::ingest::fleet::ros::wire::Val::S(""), Some(-1.25))
+        );
+        let mut x2 = b.clone();
+        x2[1] = 7;
+        assert!(
+            decode_named(&s, &x2)
+                .unwrap_err()
+                .contains("encapsulation 0x0007")
+        );
+    }
+    // Four billion empty structs claimed by a fixed array: an error, at once.
+    let text = "Z[4000000000] pad\n================================================================================\nMSG: a/Z\nuint8[0] z\n";
+    let s = Schema::compile("a/msg/Y", text, Wire::Cdr).unwrap();
+    let e = decode_named(&s, &[0, 1, 0, 0, 0, 0, 0, 0]).unwrap_err();
+    assert!(e.contains("4000000000"), "{e}");
+}

@@ -72,6 +72,8 @@ pub struct MessageRef<'a> {
     pub schema: Option<&'a SchemaInfo>,
     pub log_time: u64,
     pub data: &'a [u8],
+    /// The metadata records read so far (name, key/values).
+    pub metadata: &'a [(String, BTreeMap<String, String>)],
 }
 
 /// Reads `path` and calls `on_message` for every message, in file order.
@@ -254,6 +256,7 @@ fn handle(
                         schema,
                         log_time: t,
                         data: &data,
+                        metadata: &info.metadata_records,
                     })?;
                 }
                 None => {

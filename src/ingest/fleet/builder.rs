@@ -101,6 +101,9 @@ pub(super) struct Geo {
     /// World and ego frame ids of the odometry.
     pub(super) ego_frames: Option<(String, String)>,
     pub(super) tally: Tally,
+    /// base_link to the ego's front bumper as known while reading (the log's vehicle_info once
+    /// seen, else the options'), m: keeps objects beside the ego out of the candidates.
+    pub(super) front: f64,
     /// Object lists whose frame is neither the ego's world frame nor its own: (count, frame).
     pub(super) unknown_frame: (usize, String),
     /// Object lists in each frame kind (world, ego).
@@ -292,6 +295,7 @@ impl<'a> Builder<'a> {
                     return;
                 }
                 self.last_list_t = t;
+                self.drop_unusable(t);
                 self.pending.push_back((t, Waiting::Ahead(ahead)));
             }
             Event::Scene(t, objects) => {
@@ -299,8 +303,22 @@ impl<'a> Builder<'a> {
                     return;
                 }
                 self.last_list_t = t;
+                self.drop_unusable(t);
                 self.pending.push_back((t, Waiting::Scene(objects)));
             }
+        }
+    }
+
+    /// Lists waiting since before `t − max_hole` can no longer get an ego state (events come in
+    /// time order, so the next ego state is after `t` and more than a hole from the last one
+    /// before them): dropped, so that a log whose ego stream stops does not fill memory.
+    fn drop_unusable(&mut self, t: f64) {
+        while self
+            .pending
+            .front()
+            .is_some_and(|(tp, _)| *tp < t - self.opts.max_hole_s)
+        {
+            self.pending.pop_front();
         }
     }
 
@@ -320,10 +338,14 @@ impl<'a> Builder<'a> {
                 let Some(g) = &mut self.geo else { return };
                 let frame = g.list_frame.or_else(|| {
                     let (world, own) = g.ego_frames.as_ref()?;
-                    let f = objects.frame.as_str();
-                    if f == own || f == "base_link" {
+                    // ROS 1 writes `/map`, ROS 2 `map`; an empty id says nothing.
+                    let id = |s: &str| s.trim_start_matches('/').to_string();
+                    let f = id(&objects.frame);
+                    if f.is_empty() {
+                        None
+                    } else if f == id(own) || f == "base_link" {
                         Some(ListFrame::Ego)
-                    } else if f == world {
+                    } else if f == id(world) {
                         Some(ListFrame::World)
                     } else {
                         None
@@ -337,8 +359,14 @@ impl<'a> Builder<'a> {
                     return;
                 };
                 g.lists[usize::from(frame == ListFrame::Ego)] += 1;
-                let ahead =
-                    geometry::candidates(&objects, frame, &pose, st.0, &g.corridor, &mut g.tally);
+                let ahead = geometry::candidates(
+                    &objects,
+                    frame,
+                    &pose,
+                    (st.0, g.front),
+                    &g.corridor,
+                    &mut g.tally,
+                );
                 self.observe(t, &ahead, st, summary);
             }
         }

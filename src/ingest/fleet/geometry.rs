@@ -68,7 +68,11 @@ pub enum ListFrame {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Tally {
     pub objects: usize,
+    pub untracked: usize,
     pub class: usize,
+    /// Rear not ahead of the ego's front bumper: beside or overlapping the ego (or the ego
+    /// itself, which some object lists include).
+    pub overlapping: usize,
     pub behind_or_out_of_range: usize,
     pub outside_corridor: usize,
     pub oncoming: usize,
@@ -83,6 +87,9 @@ const MAX_CURVATURE: f64 = 0.05;
 const MIN_SPEED_FOR_CURVATURE: f64 = 2.0;
 /// Speed along the path below which an object comes towards the ego, m/s.
 const ONCOMING: f64 = -0.5;
+/// How far an object's rear may be behind the ego's front bumper and still lead, m (the
+/// ego's dimensions may not be known exactly while the log is read).
+const OVERLAP_TOLERANCE: f64 = 0.5;
 
 /// Arc length along the path and lateral offset (left positive) of ego-frame point (px, py)
 /// on the arc of curvature `k`; `None` when the point is not ahead within a quarter turn.
@@ -104,12 +111,13 @@ pub fn project(px: f64, py: f64, k: f64) -> Option<(f64, f64)> {
 
 /// The candidate leaders of one object list: gaps from `base_link` (the ego's front extent is
 /// subtracted later, when the ego's dimensions are known), speeds and accelerations along the
-/// path's tangent at each object.
+/// path's tangent at each object. `front` (m, base_link to the front bumper, as far as known
+/// now) keeps objects beside or overlapping the ego out.
 pub(super) fn candidates(
     list: &RawObjects,
     frame: ListFrame,
     ego: &Pose,
-    v_ego: f64,
+    (v_ego, front): (f64, f64),
     c: &Corridor,
     tally: &mut Tally,
 ) -> Vec<Ahead> {
@@ -124,6 +132,10 @@ pub(super) fn candidates(
     let mut out = Vec::new();
     for o in &list.objects {
         tally.objects += 1;
+        let Some(track) = o.track else {
+            tally.untracked += 1;
+            continue;
+        };
         if !c.classes.contains(&o.class) {
             tally.class += 1;
             continue;
@@ -141,6 +153,10 @@ pub(super) fn candidates(
         };
         if d.abs() > c.lane_width / 2.0 {
             tally.outside_corridor += 1;
+            continue;
+        }
+        if s - o.length / 2.0 < front - OVERLAP_TOLERANCE {
+            tally.overlapping += 1;
             continue;
         }
         // The path's heading at the object, ego frame.
@@ -171,7 +187,7 @@ pub(super) fn candidates(
         }
         tally.candidates += 1;
         out.push(Ahead {
-            track: o.track,
+            track,
             lane: 0,
             in_lane: true,
             gap: s - o.length / 2.0,
@@ -208,5 +224,54 @@ mod tests {
         assert!(project(px, py, 0.0).unwrap().1 > 6.0);
         // Behind, or more than a quarter turn round: not ahead.
         assert_eq!(project(-5.0, 0.1, 1.0 / r), None);
+    }
+
+    /// The ego itself (as simulators list it), a car beside it and an untracked detection are
+    /// not candidates; the car ahead is, with its gap from base_link and its speed.
+    #[test]
+    fn candidates_leave_out_the_ego_neighbours_and_untracked() {
+        use crate::ingest::fleet::ros::layout::{RawObject, RawObjects};
+        let obj = |track: Option<i64>, x: f64, y: f64| RawObject {
+            track,
+            class: Class::Vehicle,
+            x,
+            y,
+            yaw: Some(0.0),
+            vel: Some((20.0, 0.0)),
+            acc: Some((0.5, 0.0)),
+            length: 4.5,
+        };
+        let list = RawObjects {
+            stamp_ns: None,
+            frame: "base_link".into(),
+            velocity_frame: VelocityFrame::Object,
+            objects: vec![
+                obj(Some(1), 1.4, 0.0),
+                obj(Some(2), 3.0, 1.0),
+                obj(None, 20.0, 0.0),
+                obj(Some(4), 30.0, 0.3),
+            ],
+        };
+        let pose = Pose {
+            x: 0.0,
+            y: 0.0,
+            yaw: 0.0,
+            yaw_rate: 0.0,
+        };
+        let mut t = Tally::default();
+        let c = candidates(
+            &list,
+            ListFrame::Ego,
+            &pose,
+            (20.0, 3.8),
+            &Corridor::default(),
+            &mut t,
+        );
+        assert_eq!(c.len(), 1);
+        assert_eq!(
+            (c[0].track, c[0].gap, c[0].v, c[0].a),
+            (4, 30.0 - 2.25, 20.0, 0.5)
+        );
+        assert_eq!((t.overlapping, t.untracked, t.candidates), (2, 1, 1));
     }
 }

@@ -107,6 +107,8 @@ enum Chan {
 #[derive(Default)]
 struct RosRoles {
     chosen: BTreeMap<Role, (u16, String, String)>,
+    /// Channels that were chosen and then replaced by a better one (an Imu by an Accel*).
+    replaced: Vec<u16>,
     others: Vec<String>,
     unreadable: Vec<String>,
 }
@@ -132,6 +134,7 @@ pub fn read_fleet(
     let mut chans: HashMap<u16, Chan> = Default::default();
     let mut roles = RosRoles::default();
     let mut ros_wire: Option<&'static str> = None;
+    let mut metadata_seen = 0usize;
     let mut bad: (usize, Option<String>) = (0, None);
     let mut note_bad = |why: String, t: u64| {
         bad.0 += 1;
@@ -158,8 +161,26 @@ pub fn read_fleet(
                             decode::ObjectsFrame::World => geometry::ListFrame::World,
                             decode::ObjectsFrame::Ego => geometry::ListFrame::Ego,
                         }),
+                        front: opts
+                            .vehicle
+                            .clone()
+                            .unwrap_or_else(vehicle::VehicleInfo::fallback)
+                            .front(),
                         ..Default::default()
                     });
+                }
+                if roles.replaced.contains(&m.channel.id) {
+                    return Ok(());
+                }
+                // The log's vehicle_info as soon as it has been read.
+                if m.metadata.len() != metadata_seen {
+                    metadata_seen = m.metadata.len();
+                    if let Some(g) = &mut b.geo
+                        && let Some((_, p)) = m.metadata.iter().find(|(n, _)| n == "vehicle_info")
+                        && let Ok(v) = vehicle::VehicleInfo::from_params(p, "log")
+                    {
+                        g.front = v.front();
+                    }
                 }
                 let x = match rc.read(m.data) {
                     Ok(x) => x,
@@ -314,9 +335,20 @@ fn open_channel(m: &MessageRef, opts: &FleetOptions, roles: &mut RosRoles) -> Ch
             Ok(Some(rc)) => {
                 let role = rc.role;
                 let wanted = opts.wanted(role);
-                let take = match wanted {
-                    Some(w) => w == topic,
-                    None => !roles.chosen.contains_key(&role),
+                let is_imu = |t: &str| ros::schema::normalise(t) == "sensor_msgs/Imu";
+                let take = match (wanted, roles.chosen.get(&role)) {
+                    (Some(w), _) => w == topic,
+                    (None, None) => true,
+                    // An acceleration message beats an IMU (whose x axis is the IMU's, gravity
+                    // included): the IMU channel is dropped from here on.
+                    (None, Some((id, old, ty)))
+                        if role == Role::Accel && is_imu(ty) && !is_imu(&rc.type_name) =>
+                    {
+                        roles.replaced.push(*id);
+                        roles.others.push(format!("`{old}` ({ty})"));
+                        true
+                    }
+                    (None, Some(_)) => false,
                 };
                 if take {
                     roles
@@ -436,13 +468,15 @@ fn ros_notes(summary: &mut SourceSummary, roles: &RosRoles, g: &Geo, v: &vehicle
     }
     let t = &g.tally;
     n.push(format!(
-        "objects: {} seen; {} not a leader class, {} behind or beyond {} m, {} outside the {} m corridor, {} oncoming; {} candidates",
+        "objects: {} seen; {} without a track id, {} not a leader class, {} behind or beyond {} m, {} outside the {} m corridor, {} beside or overlapping the ego, {} oncoming; {} candidates",
         t.objects,
+        t.untracked,
         t.class,
         t.behind_or_out_of_range,
         g.corridor.range,
         t.outside_corridor,
         g.corridor.lane_width,
+        t.overlapping,
         t.oncoming,
         t.candidates
     ));

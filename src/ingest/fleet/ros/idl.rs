@@ -121,6 +121,8 @@ fn tokens(text: &str) -> Result<Vec<String>, String> {
 struct P {
     t: Vec<String>,
     i: usize,
+    /// Nesting of `sequence<...>` and `module` being parsed (bounded by [`MAX_DEPTH`]).
+    depth: usize,
 }
 
 impl P {
@@ -185,7 +187,20 @@ impl P {
         let n = self.next()?;
         n.parse().map_err(|_| format!("`{n}` is not an array size"))
     }
+    fn enter(&mut self) -> Result<(), String> {
+        self.depth += 1;
+        if self.depth > MAX_DEPTH {
+            return Err(format!("nesting deeper than {MAX_DEPTH}"));
+        }
+        Ok(())
+    }
     fn ty(&mut self) -> Result<T, String> {
+        self.enter()?;
+        let t = self.ty_inner();
+        self.depth -= 1;
+        t
+    }
+    fn ty_inner(&mut self) -> Result<T, String> {
         let w = self.next()?;
         Ok(match w.as_str() {
             "boolean" => T::P(Prim::Bool),
@@ -258,7 +273,9 @@ impl P {
                     self.i += 1;
                     let name = self.next()?;
                     self.expect("{")?;
+                    self.enter()?;
                     self.body(&join(ns, &name), out)?;
+                    self.depth -= 1;
                     self.expect("}")?;
                 }
                 "struct" => {
@@ -335,6 +352,7 @@ pub fn compile(name: &str, text: &str) -> Result<Schema, String> {
     let mut p = P {
         t: tokens(text)?,
         i: 0,
+        depth: 0,
     };
     let mut parsed = Parsed {
         structs: HashMap::new(),
@@ -388,7 +406,7 @@ impl C<'_> {
         let mut fields = Vec::new();
         for (n, t) in members {
             let ty = self
-                .resolve(&scope, t)
+                .resolve(&scope, t, 0)
                 .map_err(|e| format!("{full}.{n}: {e}"))?;
             fields.push(FieldDef {
                 name: n.clone(),
@@ -416,12 +434,18 @@ impl C<'_> {
         Ok(i)
     }
 
-    fn resolve(&mut self, scope: &str, t: &T) -> Result<Ty, String> {
+    /// `depth` counts typedefs and element types followed (a typedef cycle ends here).
+    fn resolve(&mut self, scope: &str, t: &T, depth: usize) -> Result<Ty, String> {
+        if depth > MAX_DEPTH {
+            return Err(format!(
+                "typedefs nest more than {MAX_DEPTH} deep (a cycle?)"
+            ));
+        }
         Ok(match t {
             T::P(p) => Ty::P(*p),
             T::Str => Ty::Str,
-            T::Seq(e) => Ty::Array(Box::new(self.resolve(scope, e)?), None),
-            T::Arr(e, n) => Ty::Array(Box::new(self.resolve(scope, e)?), Some(*n)),
+            T::Seq(e) => Ty::Array(Box::new(self.resolve(scope, e, depth + 1)?), None),
+            T::Arr(e, n) => Ty::Array(Box::new(self.resolve(scope, e, depth + 1)?), Some(*n)),
             T::Named(n) => {
                 // The innermost enclosing scope that defines the name.
                 let mut s = scope.to_string();
@@ -429,7 +453,7 @@ impl C<'_> {
                     let full = join(&s, n);
                     if let Some(td) = self.p.typedefs.get(&full) {
                         let td = td.clone();
-                        return self.resolve(&s, &td);
+                        return self.resolve(&s, &td, depth + 1);
                     }
                     if self.p.structs.contains_key(&full) {
                         return Ok(Ty::Struct(self.struct_of(&full)?));
@@ -516,6 +540,17 @@ module builtin_interfaces { module msg { struct Time { int32 sec; uint32 nanosec
         }
         assert_eq!(shape(&a), shape(&b));
         assert!(compile("my_msgs/msg/Missing", idl).is_err());
+        // A typedef cycle and absurd nesting are errors, not a stack overflow.
+        let cycle = "module a { module msg { typedef B A; typedef A B; struct S { A x; }; }; };";
+        assert!(compile("a/msg/S", cycle).unwrap_err().contains("deep"));
+        let deep = format!(
+            "module a {{ module msg {{ struct S {{ {}int32{} x; }}; }}; }};",
+            "sequence<".repeat(10_000),
+            ">".repeat(10_000)
+        );
+        assert!(compile("a/msg/S", &deep).unwrap_err().contains("deeper"));
+        let modules = format!("{}{}", "module a { ".repeat(10_000), "};".repeat(10_000));
+        assert!(compile("a/msg/S", &modules).is_err());
         assert!(
             compile(
                 "x/msg/Y",

@@ -471,7 +471,8 @@ pub struct EgoPose {
 /// One object as given (its frame is the list's).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RawObject {
-    pub track: i64,
+    /// `None`: the object has no track id (detections), so it cannot lead a pair.
+    pub track: Option<i64>,
     pub class: Class,
     pub x: f64,
     pub y: f64,
@@ -684,6 +685,7 @@ impl CompiledObjects {
                                 .unwrap_or(0.0);
                             (p, self.class.get(h))
                         })
+                        .filter(|(p, _)| !p.is_nan())
                         // The most probable hypothesis; the first of equals.
                         .fold(
                             None,
@@ -700,7 +702,7 @@ impl CompiledObjects {
                 .as_ref()
                 .map_or(Class::Unknown, |l| self.classes.class(l));
             objects.push(RawObject {
-                track: self.id.get(o).map_or(0, |id| track_id(&id)),
+                track: self.id.get(o).and_then(|id| track_id(&id)),
                 class,
                 x,
                 y,
@@ -725,8 +727,9 @@ impl CompiledObjects {
 
 /// A track id from an integer, a UUID (`uint8[16]`: the first 8 bytes little-endian when the
 /// last 8 are zero, as `cf-scan convert` writes them, else a 62-bit FNV-1a hash) or a string
-/// (its integer value, else its hash).
-pub fn track_id(v: &Val) -> i64 {
+/// (its integer value, else its hash); `None` for an empty string or an all-zero UUID (no
+/// track: plain detections).
+pub fn track_id(v: &Val) -> Option<i64> {
     fn fnv(b: &[u8]) -> i64 {
         let mut h: u64 = 0xcbf2_9ce4_8422_2325;
         for x in b {
@@ -736,16 +739,20 @@ pub fn track_id(v: &Val) -> i64 {
         (h & 0x3fff_ffff_ffff_ffff) as i64
     }
     if let Some(b) = v.bytes() {
+        if b.is_empty() || b.iter().all(|x| *x == 0) {
+            return None;
+        }
         if b.len() == 16 && b[8..].iter().all(|x| *x == 0) {
             let lo = u64::from_le_bytes(b[..8].try_into().expect("8 bytes"));
             if let Ok(x) = i64::try_from(lo) {
-                return x;
+                return Some(x);
             }
         }
-        return fnv(b);
+        return Some(fnv(b));
     }
     match v {
-        Val::S(s) => s.trim().parse().unwrap_or_else(|_| fnv(s.as_bytes())),
-        other => other.as_i64().unwrap_or(0),
+        Val::S(s) if s.trim().is_empty() => None,
+        Val::S(s) => Some(s.trim().parse().unwrap_or_else(|_| fnv(s.as_bytes()))),
+        other => other.as_i64(),
     }
 }

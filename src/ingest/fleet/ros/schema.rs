@@ -135,16 +135,16 @@ impl Schema {
 
     /// Smallest encoding of a value of `ty`, bytes.
     pub fn min_size(&self, ty: &Ty) -> usize {
-        min_size(&self.types, ty, self.wire)
+        min_size(&self.types, ty)
     }
 }
 
-fn min_size(types: &[StructDef], ty: &Ty, wire: Wire) -> usize {
+fn min_size(types: &[StructDef], ty: &Ty) -> usize {
     match ty {
         Ty::P(p) => p.size(),
-        // Length, and in CDR the terminating NUL.
-        Ty::Str => 4 + usize::from(wire == Wire::Cdr),
-        Ty::Array(e, Some(n)) => n.saturating_mul(min_size(types, e, wire)),
+        // The length (some CDR writers write an empty string as length 0, without the NUL).
+        Ty::Str => 4,
+        Ty::Array(e, Some(n)) => n.saturating_mul(min_size(types, e)),
         Ty::Array(_, None) => 4,
         Ty::Struct(i) => types[*i].min_size,
     }
@@ -196,7 +196,7 @@ impl Compiler<'_> {
         };
         let min = fields
             .iter()
-            .map(|f| min_size(&self.types, &f.ty, self.wire))
+            .map(|f| min_size(&self.types, &f.ty))
             .fold(0usize, usize::saturating_add);
         let i = self.types.len();
         self.types.push(StructDef {
@@ -251,8 +251,10 @@ impl Compiler<'_> {
                     },
                 };
                 let name = normalise(&name);
-                // Constants-only messages travel as their one-byte constant type.
-                if let Some(spec) = self.specs.get(&name)
+                // ROS 2: constants-only messages travel as their one-byte constant type (rosidl
+                // pads them); in ROS 1 they are empty.
+                if self.wire == Wire::Cdr
+                    && let Some(spec) = self.specs.get(&name)
                     && let Ok(Some(b)) = spec.underlying_type_if_enum_like()
                 {
                     return builtin(b, self.wire);

@@ -47,7 +47,7 @@ impl<'a> Val<'a> {
             Val::Arr(v) => v.get(i).cloned(),
             Val::Prims(p, be, b) => {
                 let n = p.size();
-                let s = b.get(i * n..(i + 1) * n)?;
+                let s = b.get(i.checked_mul(n)?..i.checked_add(1)?.checked_mul(n)?)?;
                 Some(prim_value(*p, *be, s))
             }
             _ => None,
@@ -121,11 +121,11 @@ pub fn decode<'a>(schema: &Schema, data: &'a [u8]) -> Result<Val<'a>, String> {
             let (be, max_align) = match (h[0], h[1]) {
                 (0, 0) => (true, 8),
                 (0, 1) => (false, 8),
-                (0, 6) => (true, 4),
-                (0, 7) => (false, 4),
                 (a, b) => {
+                    // XCDR2 (0x0006.., as Cyclone DDS can publish) puts DHEADERs before
+                    // non-primitive sequences: refused rather than misread.
                     return Err(format!(
-                        "CDR encapsulation 0x{a:02x}{b:02x} is not read (plain CDR and CDR2 are)"
+                        "CDR encapsulation 0x{a:02x}{b:02x} is not read (plain CDR, 0x0000/0x0001, is)"
                     ));
                 }
             };
@@ -218,8 +218,9 @@ impl<'a> Reader<'a> {
             Ty::Str => {
                 let n = self.count(1, "string")?;
                 let raw = self.take(n)?;
-                // CDR strings end in NUL and count it; ROS 1 strings do not.
-                let raw = if self.cdr {
+                // CDR strings end in NUL and count it (an empty one may be written as length
+                // 0, as Fast-CDR and Foxglove's reader accept); ROS 1 strings have no NUL.
+                let raw = if self.cdr && n > 0 {
                     raw.strip_suffix(&[0])
                         .ok_or_else(|| format!("string of {n} bytes without its terminating NUL"))?
                 } else {
@@ -230,7 +231,9 @@ impl<'a> Reader<'a> {
                     .map_err(|e| format!("string is not UTF-8: {e}"))
             }
             Ty::Array(e, fixed) => {
-                let min = s.min_size(e);
+                // Elements of no size still count one byte each against what is left, so that
+                // a schema cannot make a message expand into billions of empty values.
+                let min = s.min_size(e).max(1);
                 let n = match fixed {
                     Some(n) => {
                         if n.saturating_mul(min) > self.left() {
