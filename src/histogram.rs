@@ -94,7 +94,7 @@ impl Bins {
 }
 
 /// Counts of one score over one group of frames.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Histogram {
     pub counts: Vec<u64>,
     pub underflow: u64,
@@ -134,7 +134,9 @@ impl Histogram {
 }
 
 /// Which frames a histogram counts.
-#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(
+    Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
+)]
 pub enum Group {
     All,
     Source(String),

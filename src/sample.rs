@@ -41,7 +41,7 @@ impl Kind {
 }
 
 /// Where the fractions apply.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Per {
     /// Within each pair (trajectory), as the study samples.

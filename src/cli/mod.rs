@@ -6,6 +6,7 @@ mod demo;
 mod fit;
 mod flags;
 mod inspect;
+mod merge;
 mod pairs;
 mod scan;
 mod score;
@@ -35,6 +36,8 @@ enum Command {
     /// The main job: pairs, model, scores, histograms, subsets, review recording, summary
     /// (also `cf-scan <inputs...>`).
     Scan(scan::Args),
+    /// Merges the partials of a sharded scan into the outputs of one scan.
+    Merge(merge::Args),
     /// Generate synthetic highD recordings and scan them: the first thing to run.
     Demo(demo::Args),
     /// Generate synthetic highD recordings (with a ground-truth sidecar).
@@ -136,6 +139,7 @@ pub fn run() -> ExitCode {
     let cli = Cli::parse_from(with_default_subcommand(std::env::args_os().collect()));
     let result = match cli.command {
         Command::Scan(a) => scan::run(a, cli.quiet),
+        Command::Merge(a) => merge::run(a, cli.quiet),
         Command::Demo(a) => demo::run(a, cli.quiet),
         Command::Synth(a) => synth::run(a, cli.quiet),
         Command::Pairs(a) => pairs::run(a, cli.quiet),

@@ -6,7 +6,9 @@ use cf_scan::Error;
 use cf_scan::Result;
 use cf_scan::histogram::Scale;
 use cf_scan::sample::Per;
-use cf_scan::scan::{BinOptions, By, ModelSource, ReviewChoice, ScanOptions, ScanReport, scan};
+use cf_scan::scan::{
+    BinOptions, By, ModelSource, ReviewChoice, ScanOptions, ScanReport, Shard, scan, scan_shard,
+};
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum PerArg {
@@ -89,6 +91,13 @@ pub struct Args {
     /// Also print the summary as JSON.
     #[arg(long)]
     json: bool,
+    /// Score only shard I of N (I from 0) of the inputs: input i of the resolved list belongs
+    /// to shard i mod N. `auto` takes it from a Kubernetes Indexed Job (JOB_COMPLETION_INDEX;
+    /// give N as auto/N) or a Slurm job array (SLURM_ARRAY_TASK_ID, _MIN, _STEP, _COUNT).
+    /// Needs --model; writes the shard's partial to --out (`{shard}` in it becomes I), which
+    /// `cf-scan merge` turns into the outputs of one scan (docs/sharding.md).
+    #[arg(long, value_name = "I/N|auto|auto/N")]
+    shard: Option<String>,
     #[command(flatten)]
     scan: ScanArgs,
 }
@@ -156,6 +165,34 @@ impl ScanArgs {
 pub fn run(a: Args, quiet: bool) -> Result<()> {
     let opts = a.scan.options()?;
     let bars = super::Bars::new(quiet);
+    if let Some(spec) = &a.shard {
+        let shard = Shard::parse(spec, |k| std::env::var(k).ok())?;
+        let r = scan_shard(&a.inputs, shard, &a.out, &opts, &bars)?;
+        println!(
+            "shard {} of {}: {} of {} inputs, {} pairs, {} frames scored; partial written to {}",
+            r.shard.index,
+            r.shard.count,
+            r.inputs,
+            r.run_inputs,
+            r.pairs,
+            r.frames,
+            r.dir.display()
+        );
+        for (p, e) in &r.failed {
+            eprintln!("cf-scan: warning: {p} could not be read: {e}");
+        }
+        if !r.failed.is_empty() {
+            eprintln!(
+                "cf-scan: warning: {} input(s) of this shard could not be read; the merge lists them and fails as a scan would",
+                r.failed.len()
+            );
+        }
+        println!(
+            "merge all {} shards with: cf-scan merge PARTS... --out DIR",
+            r.shard.count
+        );
+        return Ok(());
+    }
     let report = scan(&a.inputs, &a.out, &opts, &bars)?;
     print_report(&report, a.json);
     println!(

@@ -10,7 +10,7 @@ use crate::model::Gmm;
 
 /// How the Jensen–Shannon divergence is estimated (the default's levels and special paths:
 /// `docs/js-estimator.md`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum JsMethod {
     /// Tensor Gauss–Hermite quadrature of the bounded form JS = ln 2 − E_m[H(f / (f + g))]
     /// with `nodes` points per dimension per component (default 4). With `adaptive`, each

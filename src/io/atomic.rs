@@ -27,7 +27,7 @@ impl AtomicFile {
         })?;
         let mut tmp_name = std::ffi::OsString::from(".");
         tmp_name.push(name);
-        tmp_name.push(format!(".tmp-{}", std::process::id()));
+        tmp_name.push(format!(".tmp-{}", super::unique_suffix()));
         let tmp = dest.with_file_name(tmp_name);
         let file = File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
         Ok((

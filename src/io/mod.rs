@@ -19,3 +19,19 @@ pub fn csv_field(s: &str) -> String {
         s.to_string()
     }
 }
+
+/// A suffix for temporary names that no other process or call uses at the same time: process
+/// id, time and a counter (processes of different machines writing to one shared file system,
+/// e.g. the pods of a Kubernetes job that all run as pid 1, differ in the time).
+pub(crate) fn unique_suffix() -> String {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    format!(
+        "{}-{nanos:x}-{}",
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::Relaxed)
+    )
+}

@@ -22,7 +22,7 @@ pub struct Staging {
 impl Staging {
     /// Starts writing `out` (refused if it is a non-empty directory and not `force`).
     pub fn new(out: &Path, force: bool) -> Result<Staging> {
-        let pid = std::process::id();
+        let pid = super::unique_suffix();
         if out.exists() {
             if !out.is_dir() {
                 return Err(Error::OutputDir {
@@ -41,7 +41,7 @@ impl Staging {
                 });
             }
             let dir = out.join(format!(".cf-scan-partial-{pid}"));
-            std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+            std::fs::create_dir(&dir).map_err(|e| Error::io(&dir, e))?;
             Ok(Staging {
                 out: out.to_path_buf(),
                 dir,
@@ -62,7 +62,7 @@ impl Staging {
                 std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
             }
             let dir = out.with_file_name(format!(".{name}.cf-scan-partial-{pid}"));
-            std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+            std::fs::create_dir(&dir).map_err(|e| Error::io(&dir, e))?;
             Ok(Staging {
                 out: out.to_path_buf(),
                 dir,

@@ -1,7 +1,7 @@
 //! Options of pair extraction, shared by every input format (highD, pair tables, fleet logs).
 
 /// Which pair-extraction rules to apply to highD.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Rules {
     /// The authors' corrected 2026 pipeline.
@@ -22,7 +22,7 @@ impl Rules {
 }
 
 /// Options of pair extraction shared by every input format.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ExtractOptions {
     pub rules: Rules,
     /// Shortest pair kept, s.

@@ -25,7 +25,7 @@ use super::Pair;
 pub const G: f64 = 9.806_65;
 
 /// The bounds of the flags, all positive.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct Bounds {
     /// Largest magnitude of acceleration a car can reach (friction limit μ·g, μ = 1), m/s².
     pub friction_mps2: f64,
@@ -49,7 +49,9 @@ impl Default for Bounds {
 }
 
 /// How bad a flag is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Severity {
     /// Beyond physics or inconsistent: a tracking or processing artefact.
@@ -59,7 +61,9 @@ pub enum Severity {
 }
 
 /// What a flag checks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Check {
     /// The acceleration column, m/s².
@@ -75,7 +79,9 @@ pub enum Check {
 }
 
 /// Whose motion a flag is about.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Who {
     Follower,
@@ -85,7 +91,7 @@ pub enum Who {
 }
 
 /// One flag of a pair: every sample that broke one bound of one check for one vehicle.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Flag {
     pub severity: Severity,
     pub check: Check,

@@ -3,7 +3,7 @@
 use std::fmt;
 
 /// Extraction figures of one recording or one pair-table file.
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SourceSummary {
     /// The input file (the tracks file for highD).
     pub source: String,

@@ -15,6 +15,7 @@ pub mod groundtruth;
 pub mod partial;
 pub mod read;
 pub mod score;
+pub mod shard;
 pub mod summary;
 pub mod write;
 
@@ -37,6 +38,7 @@ pub use findings::{Findings, sample, statistics, subset_specs};
 pub use partial::{Partial, Scored, merge, summarise};
 pub use read::{BadInput, InputRead, Outcome, read_inputs};
 pub use score::score_pairs;
+pub use shard::{Shard, ShardReport, merge_parts, scan_shard};
 pub use summary::summary_text;
 use write::{
     finish_review, write_frames, write_histograms, write_scores, write_subsets_and_review,
@@ -57,7 +59,7 @@ pub enum ModelSource {
 }
 
 /// The score subsets are sampled by.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum By {
     Js,
     W2,
@@ -73,7 +75,7 @@ impl By {
 }
 
 /// Which pairs go into the review recording.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum ReviewChoice {
     /// The `n` pairs with the highest mean sampling score and `n` others drawn at random.
     TopAndRandom(usize),
@@ -81,7 +83,7 @@ pub enum ReviewChoice {
 }
 
 /// Histogram bins; `None` ranges come from the model (w2) or the score's bounds (js).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BinOptions {
     pub bins: usize,
     pub scale: Scale,

@@ -79,3 +79,58 @@ pub fn fit_small_model(data: &Path, model: &Path, k: usize) {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// Files under `dir`, relative, sorted.
+pub fn files(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p.strip_prefix(dir).unwrap().to_path_buf());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// The summary without what depends on time and place.
+pub fn summary(dir: &Path) -> serde_json::Value {
+    let mut s: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    let o = s.as_object_mut().unwrap();
+    o.remove("stages_seconds");
+    o.remove("output_dir");
+    o["scoring"]
+        .as_object_mut()
+        .unwrap()
+        .remove("frames_per_second");
+    // The recording's bytes hold its id and the time it was written.
+    for f in o["files"].as_array_mut().unwrap() {
+        if f["file"] == "review.rrd" {
+            f.as_object_mut().unwrap().remove("bytes");
+        }
+    }
+    s
+}
+
+pub fn same_outputs(single: &Path, merged: &Path, what: &str) {
+    let names = files(single);
+    assert_eq!(names, files(merged), "{what}: file lists");
+    for n in &names {
+        let n = n.to_str().unwrap();
+        match n {
+            "summary.json" => assert_eq!(summary(single), summary(merged), "{what}: {n}"),
+            // The recording holds its id and write time; its pairs are in the summary.
+            "review.rrd" => {}
+            _ => assert!(
+                std::fs::read(single.join(n)).unwrap() == std::fs::read(merged.join(n)).unwrap(),
+                "{what}: {n} differs"
+            ),
+        }
+    }
+}

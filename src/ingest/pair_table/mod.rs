@@ -244,7 +244,7 @@ pub fn is_known_layout(header: &[String]) -> bool {
 }
 
 /// Agreement of a file's own column with the value derived by cf-scan.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ColumnCheck {
     /// The file's column (canonical name).
     pub column: String,

@@ -1,0 +1,12 @@
+#!/bin/sh
+# Usage: submit.sh LOGS RUN_DIR SHARDS — fit, N shards, merge, each waiting for the one before.
+set -eu
+logs=$1 run=$2 n=$3
+here=$(cd "$(dirname "$0")" && pwd)
+mkdir -p "$run/slurm"
+fit=$(sbatch --parsable --output="$run/slurm/fit-%j.out" "$here/fit.sbatch" "$logs" "$run")
+scan=$(sbatch --parsable --dependency=afterok:"$fit" --array=0-$((n - 1)) \
+  --output="$run/slurm/scan-%A_%a.out" "$here/scan.sbatch" "$logs" "$run")
+merge=$(sbatch --parsable --dependency=afterok:"$scan" \
+  --output="$run/slurm/merge-%j.out" "$here/merge.sbatch" "$run")
+echo "fit $fit, scan array $scan ($n shards), merge $merge; results in $run/scan"

@@ -1,0 +1,255 @@
+//! The shard/merge protocol as schedulers run it: N `cf-scan scan --shard auto/N` processes at
+//! once with the variables a Kubernetes Indexed Job or a Slurm job array sets, writing into one
+//! output root, then `cf-scan merge`; the merged outputs equal a single scan byte for byte
+//! (scores, subsets, histograms, frame table; summary without timings).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// Five recordings of 30 s, and a small model fitted on them.
+fn setup(tmp: &Path) -> (PathBuf, PathBuf) {
+    let data = tmp.join("data");
+    let synth = cf_scan::synth::SynthOptions {
+        recordings: 5,
+        minutes: 0.5,
+        seed: 23,
+        lanes: 2,
+    };
+    cf_scan::synth::generate(&data, &synth, |_| {}).unwrap();
+    let model = tmp.join("model.json");
+    common::fit_small_model(&data, &model, 3);
+    (data, model)
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn ok(o: &Output, what: &str) {
+    assert!(
+        o.status.success(),
+        "{what}: {}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// Runs shards `0..n` concurrently, each with the environment `env(i)`, into `root/{shard}`.
+fn run_shards(
+    data: &Path,
+    model: &Path,
+    root: &Path,
+    spec: &str,
+    extra: &[&str],
+    n: usize,
+    env: impl Fn(usize) -> Vec<(String, String)>,
+) {
+    let children: Vec<_> = (0..n)
+        .map(|i| {
+            let mut c = Command::new(env!("CARGO_BIN_EXE_cf-scan"));
+            c.args([
+                "scan",
+                s(data),
+                "--model",
+                s(model),
+                "--shard",
+                spec,
+                "--quiet",
+            ])
+            .arg("--out")
+            .arg(root.join("{shard}"))
+            .args(extra)
+            .env_remove("JOB_COMPLETION_INDEX")
+            .env_remove("SLURM_ARRAY_TASK_ID");
+            for (k, v) in env(i) {
+                c.env(k, v);
+            }
+            c.stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for (i, c) in children.into_iter().enumerate() {
+        ok(&c.wait_with_output().unwrap(), &format!("shard {i} of {n}"));
+    }
+}
+
+fn parts(root: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(root)
+        .unwrap()
+        .map(|e| e.unwrap().path().display().to_string())
+        .collect();
+    v.sort();
+    v
+}
+
+fn merge(parts: &[String], out: &Path) -> Output {
+    let mut args = vec!["merge", "--quiet", "--out", s(out)];
+    args.extend(parts.iter().map(String::as_str));
+    common::cf_scan(&args)
+}
+
+#[test]
+fn shards_under_kubernetes_and_slurm_variables_merge_into_the_single_scan() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (data, model) = setup(tmp.path());
+    for (per, extra) in [
+        (
+            "population",
+            vec!["--per", "population", "--fractions", "3,10"],
+        ),
+        ("pair", vec!["--fractions", "10", "--review", "3"]),
+    ] {
+        let single = tmp.path().join(format!("single-{per}"));
+        let mut args = vec!["scan", s(&data), "--model", s(&model), "--quiet", "--out"];
+        args.push(s(&single));
+        args.extend(&extra);
+        ok(&common::cf_scan(&args), "single scan");
+        let counts: &[usize] = if per == "population" {
+            &[1, 2, 5]
+        } else {
+            &[2]
+        };
+        for &n in counts {
+            let root = tmp.path().join(format!("parts-{per}-{n}"));
+            if n == 5 {
+                // A Slurm array --array=1-9:2 (ids 1, 3, ..., 9).
+                run_shards(&data, &model, &root, "auto", &extra, n, |i| {
+                    vec![
+                        ("SLURM_ARRAY_TASK_ID".into(), (1 + 2 * i).to_string()),
+                        ("SLURM_ARRAY_TASK_MIN".into(), "1".into()),
+                        ("SLURM_ARRAY_TASK_STEP".into(), "2".into()),
+                        ("SLURM_ARRAY_TASK_COUNT".into(), "5".into()),
+                    ]
+                });
+            } else {
+                run_shards(&data, &model, &root, &format!("auto/{n}"), &extra, n, |i| {
+                    vec![("JOB_COMPLETION_INDEX".into(), i.to_string())]
+                });
+            }
+            let mut ps = parts(&root);
+            assert_eq!(ps.len(), n, "{:?}", ps);
+            // Given in any order.
+            ps.reverse();
+            let merged = tmp.path().join(format!("merged-{per}-{n}"));
+            ok(&merge(&ps, &merged), "merge");
+            common::same_outputs(&single, &merged, &format!("per {per}, {n} shards"));
+        }
+    }
+    // Missing and duplicated shards are errors naming them; nothing is written.
+    let root = tmp.path().join("parts-population-5");
+    let mut ps = parts(&root);
+    let gone = ps.remove(3);
+    let out = tmp.path().join("bad");
+    let o = merge(&ps, &out);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && e.contains("shard 3 of 5 missing"),
+        "{e}"
+    );
+    let dup = tmp.path().join("copy-of-2");
+    copy_dir(Path::new(&ps[2]), &dup);
+    ps.push(gone);
+    ps.push(dup.display().to_string());
+    let o = merge(&ps, &out);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && e.contains("shard 2 of 5 is given twice") && e.contains("copy-of-2"),
+        "{e}"
+    );
+    assert!(!out.exists());
+    // Shards of different runs (another shard count) do not merge.
+    let mut mixed = parts(&tmp.path().join("parts-population-2"));
+    mixed.push(parts(&root)[0].clone());
+    let o = merge(&mixed, &out);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("of 2"), "{e}");
+    // Shards of other settings neither.
+    let mut other = parts(&tmp.path().join("parts-pair-2"));
+    other[1] = parts(&tmp.path().join("parts-population-2"))[1].clone();
+    let o = merge(&other, &out);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("other settings"), "{e}");
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+    }
+}
+
+#[test]
+fn shards_into_one_directory_never_mix() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (data, model) = setup(tmp.path());
+    // Both shards of a run told to write the same directory: one wins, the other fails, and
+    // the directory holds one complete partial.
+    let out = tmp.path().join("same");
+    let children: Vec<_> = (0..2)
+        .map(|i| {
+            Command::new(env!("CARGO_BIN_EXE_cf-scan"))
+                .args([
+                    "scan",
+                    s(&data),
+                    "--model",
+                    s(&model),
+                    "--quiet",
+                    "--out",
+                    s(&out),
+                ])
+                .args(["--shard", &format!("{i}/2")])
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let outs: Vec<Output> = children
+        .into_iter()
+        .map(|c| c.wait_with_output().unwrap())
+        .collect();
+    let won = outs.iter().filter(|o| o.status.success()).count();
+    assert_eq!(
+        won,
+        1,
+        "{:?}",
+        outs.iter()
+            .map(|o| String::from_utf8_lossy(&o.stderr).to_string())
+            .collect::<Vec<_>>()
+    );
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("partial.json")).unwrap()).unwrap();
+    let index = manifest["shard"]["index"].as_u64().unwrap();
+    assert!(outs[index as usize].status.success());
+    assert_eq!(
+        common::listing(&out),
+        [
+            "frames.parquet",
+            "labels.parquet",
+            "model.json",
+            "partial.json",
+            "scores.parquet"
+        ]
+    );
+    // A shard needs a model file: fitting per shard would give every shard another model.
+    let o = common::cf_scan(&[
+        "scan",
+        s(&data),
+        "--shard",
+        "0/2",
+        "--out",
+        s(&tmp.path().join("x")),
+    ]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("--model"), "{e}");
+    // A partial directory that is not one.
+    std::fs::write(out.join("partial.json"), "{\"format\": 1}").unwrap();
+    let o = merge(&[out.display().to_string()], &tmp.path().join("m"));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && e.contains("partial.json"), "{e}");
+}
