@@ -253,3 +253,83 @@ fn shards_into_one_directory_never_mix() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && e.contains("partial.json"), "{e}");
 }
+
+#[test]
+fn fit_on_a_size_weighted_sample_of_inputs_is_reproducible() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let synth = cf_scan::synth::SynthOptions {
+        recordings: 5,
+        minutes: 0.5,
+        seed: 29,
+        lanes: 2,
+    };
+    cf_scan::synth::generate(&data, &synth, |_| {}).unwrap();
+    let fit = |out: &Path, seed: &str| {
+        let o = common::cf_scan(&[
+            "fit",
+            s(&data),
+            "--out",
+            s(out),
+            "--components",
+            "2",
+            "--n-init",
+            "1",
+            "--sample-inputs",
+            "2",
+            "--seed",
+            seed,
+            "--quiet",
+        ]);
+        ok(&o, "fit");
+        String::from_utf8_lossy(&o.stdout).to_string()
+    };
+    let (a, b, c) = (
+        tmp.path().join("a.json"),
+        tmp.path().join("b.json"),
+        tmp.path().join("c.json"),
+    );
+    let said = fit(&a, "4");
+    assert!(said.contains("reading 2 of 5 inputs"), "{said}");
+    fit(&b, "4");
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    let m: serde_json::Value = serde_json::from_slice(&std::fs::read(&a).unwrap()).unwrap();
+    let read: Vec<&str> = m["provenance"]["inputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert_eq!(read.len(), 2, "{read:?}");
+    assert!(read.iter().all(|p| p.ends_with("_tracks.csv")), "{read:?}");
+    // Every training pair comes from an input that was read (pair ids `highd:REC:...`).
+    let recs: Vec<String> = read
+        .iter()
+        .map(|p| {
+            let name = Path::new(p)
+                .file_name()
+                .unwrap()
+                .to_string_lossy()
+                .to_string();
+            let n: u32 = name[..2].parse().unwrap();
+            format!("highd:{n}:")
+        })
+        .collect();
+    let pairs = m["provenance"]["training_pairs"].as_array().unwrap();
+    assert!(!pairs.is_empty());
+    for id in pairs {
+        let id = id.as_str().unwrap();
+        assert!(
+            recs.iter().any(|r| id.starts_with(r.as_str())),
+            "{id} not from {recs:?}"
+        );
+    }
+    // Another seed, another sample (five inputs give ten pairs of inputs).
+    let mut other = false;
+    for seed in ["5", "6", "7", "8"] {
+        fit(&c, seed);
+        let mc: serde_json::Value = serde_json::from_slice(&std::fs::read(&c).unwrap()).unwrap();
+        other |= mc["provenance"]["inputs"] != m["provenance"]["inputs"];
+    }
+    assert!(other, "four other seeds drew the same two inputs");
+}

@@ -11,7 +11,7 @@ spec:
       containers:
         - name: fit
           image: registry.example.com/cf-scan:0.1
-          args: ["fit", "/data/logs", "--out", "/data/run/model.json", "--train-pairs", "200", "--quiet"]
+          args: ["fit", "/data/logs", "--out", "/data/run/model.json", "--sample-inputs", "50", "--train-pairs", "200", "--quiet"]
           resources:
             requests: {cpu: "2", memory: 4Gi}
           volumeMounts:

@@ -5,4 +5,4 @@
 #SBATCH --time=02:00:00
 # Usage: sbatch fit.sbatch LOGS RUN_DIR
 set -eu
-cf-scan fit "$1" --out "$2/model.json" --train-pairs 200 --quiet
+cf-scan fit "$1" --out "$2/model.json" --sample-inputs 50 --train-pairs 200 --quiet

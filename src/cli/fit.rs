@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use cf_scan::Result;
 use cf_scan::ingest::{read_input, resolve};
-use cf_scan::model::{PairReservoir, train};
+use cf_scan::model::{PairReservoir, choose_inputs, train};
 
 use super::flags::FitArgs;
 
@@ -16,6 +16,12 @@ pub struct Args {
     /// Output model file (JSON).
     #[arg(long)]
     out: PathBuf,
+    /// Read only M of the inputs, drawn (seeded) with probability proportional to their file
+    /// size, and draw the training pairs from theirs: a model for a fleet's logs without
+    /// reading them all (0: read every input). The inputs read are listed in the model's
+    /// provenance.
+    #[arg(long, default_value_t = 0, value_name = "M")]
+    sample_inputs: usize,
     #[command(flatten)]
     fit: FitArgs,
     #[command(flatten)]
@@ -27,10 +33,19 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
     let (spec, base, ks) = a.fit.options()?;
     let dt = 1.0 / opts.extract.rate_hz;
     let resolved = resolve(&a.inputs)?;
+    let chosen = choose_inputs(&resolved.inputs, a.sample_inputs, a.fit.seed.seed)?;
+    if chosen.len() < resolved.inputs.len() {
+        println!(
+            "reading {} of {} inputs, drawn in proportion to their size (seed {})",
+            chosen.len(),
+            resolved.inputs.len(),
+            a.fit.seed.seed
+        );
+    }
     let mut reservoir = PairReservoir::new(a.fit.train_pairs, spec, dt, a.fit.seed.seed);
-    let pb = super::progress(quiet, resolved.inputs.len() as u64, "reading");
-    for input in &resolved.inputs {
-        let r = read_input(input, &opts)?;
+    let pb = super::progress(quiet, chosen.len() as u64, "reading");
+    for &i in &chosen {
+        let r = read_input(&resolved.inputs[i], &opts)?;
         r.pairs.iter().for_each(|p| reservoir.offer(p));
         pb.inc(1);
     }
@@ -46,7 +61,15 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         pairs.len(),
         spec.dim()
     );
-    let inputs: Vec<String> = a.inputs.iter().map(|p| p.display().to_string()).collect();
+    // The provenance lists what the pairs came from: the command's inputs, or the inputs read.
+    let inputs: Vec<String> = if chosen.len() < resolved.inputs.len() {
+        chosen
+            .iter()
+            .map(|&i| resolved.inputs[i].path().display().to_string())
+            .collect()
+    } else {
+        a.inputs.iter().map(|p| p.display().to_string()).collect()
+    };
     let (model, trials) = train(&pairs, spec, dt, &base, &ks, &inputs)?;
     for t in &trials {
         print_trial(t);

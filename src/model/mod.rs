@@ -13,7 +13,7 @@ use crate::{Error, Result};
 pub use crate::error::ModelError;
 
 pub use em::{FitOptions, FitReport, fit, mean_log_likelihood};
-pub use train::{PairReservoir, Trial, parse_components, train};
+pub use train::{PairReservoir, Trial, choose_inputs, parse_components, train};
 
 /// A Gaussian mixture in physical units. Covariances are row-major D×D.
 #[derive(Debug, Clone, PartialEq)]

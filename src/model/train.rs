@@ -5,6 +5,7 @@ use rand::{RngExt, SeedableRng};
 
 use super::{FitOptions, FitReport, Gmm, GmrModel, Provenance, fit};
 use crate::features::{WindowSpec, training_windows, window_ends};
+use crate::ingest::Input;
 use crate::pairs::Pair;
 use crate::{Error, Result};
 
@@ -61,6 +62,37 @@ impl PairReservoir {
         self.kept.sort_by(|x, y| x.pair_id.cmp(&y.pair_id));
         self.kept
     }
+}
+
+/// A seeded choice of `m` of `inputs` (0 or `m >= inputs.len()`: all) with probability
+/// proportional to the size of each input's main file in bytes, without replacement
+/// (Efraimidis & Spirakis 2006: the `m` largest keys `ln(u) / size`, `u` uniform, one draw per
+/// input in list order). File sizes come from the file system alone, so a model can be fitted
+/// from a sample of a fleet's logs without reading the others; with pairs roughly proportional
+/// to bytes, the training pairs drawn uniformly from the chosen inputs' pairs are close to a
+/// uniform draw from all pairs. Returns indices into `inputs`, increasing.
+pub fn choose_inputs(inputs: &[Input], m: usize, seed: u64) -> Result<Vec<usize>> {
+    if m == 0 || m >= inputs.len() {
+        return Ok((0..inputs.len()).collect());
+    }
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x1A9F);
+    let mut keys = Vec::with_capacity(inputs.len());
+    for (i, input) in inputs.iter().enumerate() {
+        let p = input.path();
+        let size = std::fs::metadata(p).map_err(|e| Error::io(p, e))?.len() as f64;
+        // u in (0, 1]: ln(u) <= 0, and an empty file ranks last.
+        let u: f64 = 1.0 - rng.random::<f64>();
+        let key = if size > 0.0 {
+            u.ln() / size
+        } else {
+            f64::NEG_INFINITY
+        };
+        keys.push((key, i));
+    }
+    keys.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    let mut chosen: Vec<usize> = keys[..m].iter().map(|&(_, i)| i).collect();
+    chosen.sort_unstable();
+    Ok(chosen)
 }
 
 /// One K tried by [`train`].
@@ -145,5 +177,58 @@ pub fn parse_components(components: &str, range: &str) -> Result<Vec<usize>> {
                 format!("expects a positive number or `auto`, got `{components}`"),
             )),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One input drawn: each with probability size / total (the first-order inclusion
+    /// probability of the Efraimidis–Spirakis draw), within 4 standard errors over 20,000 seeds;
+    /// several: distinct, increasing, the same for the same seed.
+    #[test]
+    fn inputs_are_chosen_in_proportion_to_their_size() {
+        let tmp = tempfile::tempdir().unwrap();
+        let sizes = [100usize, 200, 0, 700];
+        let inputs: Vec<Input> = sizes
+            .iter()
+            .enumerate()
+            .map(|(i, &n)| {
+                let p = tmp.path().join(format!("{i}.csv"));
+                std::fs::write(&p, vec![b'x'; n]).unwrap();
+                Input::PairTable(p)
+            })
+            .collect();
+        let runs = 20_000;
+        let mut hits = [0usize; 4];
+        for seed in 0..runs {
+            let c = choose_inputs(&inputs, 1, seed).unwrap();
+            hits[c[0]] += 1;
+        }
+        for (i, &n) in sizes.iter().enumerate() {
+            let p = n as f64 / 1000.0;
+            let f = hits[i] as f64 / runs as f64;
+            let se = (p * (1.0 - p) / runs as f64).sqrt();
+            assert!((f - p).abs() <= 4.0 * se + 1e-12, "input {i}: {f} for {p}");
+        }
+        let two = choose_inputs(&inputs, 2, 9).unwrap();
+        assert_eq!(two, choose_inputs(&inputs, 2, 9).unwrap());
+        assert!(
+            two.len() == 2 && two[0] < two[1] && !two.contains(&2),
+            "{two:?}"
+        );
+        assert_eq!(choose_inputs(&inputs, 0, 1).unwrap(), vec![0, 1, 2, 3]);
+        assert_eq!(choose_inputs(&inputs, 9, 1).unwrap(), vec![0, 1, 2, 3]);
+        let gone = vec![
+            Input::PairTable(tmp.path().join("missing.csv")),
+            inputs[0].clone(),
+        ];
+        assert!(
+            choose_inputs(&gone, 1, 0)
+                .unwrap_err()
+                .to_string()
+                .contains("missing.csv")
+        );
     }
 }
