@@ -133,6 +133,25 @@ impl Histogram {
     }
 }
 
+/// One row of the long-form histogram table (`schemas/histograms.md`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LongRow<'a> {
+    pub score: &'a str,
+    pub unit: &'a str,
+    /// `linear` or `log`.
+    pub scale: &'static str,
+    /// `all`, `source` or `recording`.
+    pub level: &'static str,
+    pub source: &'a str,
+    pub recording: &'a str,
+    /// `under`, the bin's index, or `over`.
+    pub bin: String,
+    /// Bin edges in the score's unit (±inf for under- and overflow).
+    pub lo: f64,
+    pub hi: f64,
+    pub count: u64,
+}
+
 /// Which frames a histogram counts.
 #[derive(
     Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
@@ -205,6 +224,18 @@ impl HistogramSet {
         }
     }
 
+    /// Adds the counts of `other` (over the same scores and bins) group by group.
+    pub fn absorb(&mut self, other: HistogramSet) {
+        for (g, hs) in other.groups {
+            match self.groups.get_mut(&g) {
+                Some(mine) => mine.iter_mut().zip(&hs).for_each(|(a, b)| a.merge(b)),
+                None => {
+                    self.groups.insert(g, hs);
+                }
+            }
+        }
+    }
+
     /// The overall histogram of score `i` (empty if nothing was counted).
     pub fn overall(&self, i: usize) -> Histogram {
         self.groups
@@ -213,45 +244,77 @@ impl HistogramSet {
             .unwrap_or_else(|| Histogram::new(&self.scores[i].1))
     }
 
+    /// The long-form rows of `schemas/histograms.md`: per score, per group, the underflow, each
+    /// bin and the overflow.
+    pub fn long_rows(&self) -> Vec<LongRow<'_>> {
+        let mut rows = Vec::new();
+        for (i, (name, bins, unit)) in self.scores.iter().enumerate() {
+            let scale = match bins.scale {
+                Scale::Linear => "linear",
+                Scale::Log => "log",
+            };
+            for (g, hs) in &self.groups {
+                let (source, recording) = match g {
+                    Group::All => ("", ""),
+                    Group::Source(s) => (s.as_str(), ""),
+                    Group::Recording(s, r) => (s.as_str(), r.as_str()),
+                };
+                let h = &hs[i];
+                let n = bins.len();
+                let row = |bin: String, lo: f64, hi: f64, count: u64| LongRow {
+                    score: name,
+                    unit,
+                    scale,
+                    level: g.level(),
+                    source,
+                    recording,
+                    bin,
+                    lo,
+                    hi,
+                    count,
+                };
+                rows.push(row(
+                    "under".into(),
+                    f64::NEG_INFINITY,
+                    bins.edges[0],
+                    h.underflow,
+                ));
+                for b in 0..n {
+                    rows.push(row(
+                        b.to_string(),
+                        bins.edges[b],
+                        bins.edges[b + 1],
+                        h.counts[b],
+                    ));
+                }
+                rows.push(row("over".into(), bins.edges[n], f64::INFINITY, h.overflow));
+            }
+        }
+        rows
+    }
+
     /// Writes the long-form CSV described in `schemas/histograms.md`.
     pub fn write_csv(&self, path: &Path) -> Result<()> {
         let (file, handle) = AtomicFile::create(path)?;
         let mut w = std::io::BufWriter::new(handle);
         let io = |e| Error::io(path, e);
         writeln!(w, "score,unit,scale,level,source,recording,bin,lo,hi,count").map_err(io)?;
-        let groups: Vec<(&Group, &Vec<Histogram>)> = self.groups.iter().collect();
-        for (i, (name, bins, unit)) in self.scores.iter().enumerate() {
-            let scale = match bins.scale {
-                Scale::Linear => "linear",
-                Scale::Log => "log",
-            };
-            for (g, hs) in &groups {
-                let (src, rec) = match g {
-                    Group::All => ("", ""),
-                    Group::Source(s) => (s.as_str(), ""),
-                    Group::Recording(s, r) => (s.as_str(), r.as_str()),
-                };
-                let h = &hs[i];
-                let pre = format!(
-                    "{name},{unit},{scale},{},{},{}",
-                    g.level(),
-                    csv_field(src),
-                    csv_field(rec)
-                );
-                let n = bins.len();
-                writeln!(w, "{pre},under,-inf,{},{}", bins.edges[0], h.underflow).map_err(io)?;
-                for b in 0..n {
-                    writeln!(
-                        w,
-                        "{pre},{b},{},{},{}",
-                        bins.edges[b],
-                        bins.edges[b + 1],
-                        h.counts[b]
-                    )
-                    .map_err(io)?;
-                }
-                writeln!(w, "{pre},over,{},inf,{}", bins.edges[n], h.overflow).map_err(io)?;
-            }
+        for r in self.long_rows() {
+            writeln!(
+                w,
+                "{},{},{},{},{},{},{},{},{},{}",
+                r.score,
+                r.unit,
+                r.scale,
+                r.level,
+                csv_field(r.source),
+                csv_field(r.recording),
+                r.bin,
+                r.lo,
+                r.hi,
+                r.count
+            )
+            .map_err(io)?;
         }
         let handle = w
             .into_inner()

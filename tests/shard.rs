@@ -116,12 +116,13 @@ fn shards_under_kubernetes_and_slurm_variables_merge_into_the_single_scan() {
         for &n in counts {
             let root = tmp.path().join(format!("parts-{per}-{n}"));
             if n == 5 {
-                // A Slurm array --array=1-9:2 (ids 1, 3, ..., 9).
+                // A Slurm array --array=0-4.
                 run_shards(&data, &model, &root, "auto", &extra, n, |i| {
                     vec![
-                        ("SLURM_ARRAY_TASK_ID".into(), (1 + 2 * i).to_string()),
-                        ("SLURM_ARRAY_TASK_MIN".into(), "1".into()),
-                        ("SLURM_ARRAY_TASK_STEP".into(), "2".into()),
+                        ("SLURM_ARRAY_TASK_ID".into(), i.to_string()),
+                        ("SLURM_ARRAY_TASK_MIN".into(), "0".into()),
+                        ("SLURM_ARRAY_TASK_MAX".into(), "4".into()),
+                        ("SLURM_ARRAY_TASK_STEP".into(), "1".into()),
                         ("SLURM_ARRAY_TASK_COUNT".into(), "5".into()),
                     ]
                 });
@@ -167,6 +168,33 @@ fn shards_under_kubernetes_and_slurm_variables_merge_into_the_single_scan() {
     let o = merge(&mixed, &out);
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && e.contains("of 2"), "{e}");
+    // A manifest that does not hold together is an error naming it, never a panic.
+    for (what, edit) in [
+        ("count 0", r#""count": 0"#),
+        ("index past count", r#""index": 9"#),
+    ] {
+        let bad = tmp
+            .path()
+            .join(format!("edited-{}", what.replace(' ', "-")));
+        copy_dir(Path::new(&parts(&root)[1]), &bad);
+        let text = std::fs::read_to_string(bad.join("partial.json")).unwrap();
+        let key = edit.split(':').next().unwrap();
+        let start = text.find(key).unwrap();
+        let end = start + text[start..].find([',', '\n']).unwrap();
+        std::fs::write(
+            bad.join("partial.json"),
+            format!("{}{edit}{}", &text[..start], &text[end..]),
+        )
+        .unwrap();
+        let mut ps = parts(&root);
+        ps[1] = bad.display().to_string();
+        let o = merge(&ps, &out);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && e.contains("partial.json"),
+            "{what}: {e}"
+        );
+    }
     // Shards of other settings neither.
     let mut other = parts(&tmp.path().join("parts-pair-2"));
     other[1] = parts(&tmp.path().join("parts-population-2"))[1].clone();

@@ -9,6 +9,8 @@ spec:
   completions: 8
   parallelism: 4
   backoffLimitPerIndex: 2
+  # A replacement pod starts only once the failed one has gone (no two pods of one index).
+  podReplacementPolicy: Failed
   template:
     spec:
       restartPolicy: Never

@@ -35,3 +35,10 @@ pub(crate) fn unique_suffix() -> String {
         COUNTER.fetch_add(1, Ordering::Relaxed)
     )
 }
+
+/// Deserializes a number that JSON may hold as `null` (serde_json writes NaN and ±inf as
+/// `null`) as NaN, so that figures written by cf-scan read back (`#[serde(deserialize_with)]`).
+pub fn f64_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<f64, D::Error> {
+    use serde::Deserialize;
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}

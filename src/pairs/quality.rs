@@ -101,8 +101,10 @@ pub struct Flag {
     /// Sample index of the worst value.
     pub worst_sample: usize,
     /// Time of the worst value, s (the pair's `t_s`).
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub worst_t_s: f64,
     /// The worst value, in the check's unit (see [`Check`]).
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub worst: f64,
 }
 

@@ -20,6 +20,7 @@ pub struct SourceSummary {
     /// Frames kept (at the output rate).
     pub frames: usize,
     /// Source sample rate, Hz.
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub source_rate_hz: f64,
     /// Notes: consistency checks of the file's own columns, resampling, conversions.
     pub notes: Vec<String>,

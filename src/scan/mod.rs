@@ -38,7 +38,7 @@ pub use findings::{Findings, sample, statistics, subset_specs};
 pub use partial::{Partial, Scored, merge, summarise};
 pub use read::{BadInput, InputRead, Outcome, read_inputs};
 pub use score::score_pairs;
-pub use shard::{Shard, ShardReport, merge_parts, scan_shard};
+pub use shard::{Shard, ShardReport, merge_histograms, merge_parts, scan_shard};
 pub use summary::summary_text;
 use write::{
     finish_review, write_frames, write_histograms, write_scores, write_subsets_and_review,

@@ -209,14 +209,7 @@ pub fn merge(parts: Vec<Partial>) -> Result<Partial> {
                 "partials with different histogram bins (scored under different models or bin options) cannot be merged".into(),
             ));
         }
-        for (g, hs) in p.hist.groups {
-            match out.hist.groups.get_mut(&g) {
-                Some(mine) => mine.iter_mut().zip(&hs).for_each(|(a, b)| a.merge(b)),
-                None => {
-                    out.hist.groups.insert(g, hs);
-                }
-            }
-        }
+        out.hist.absorb(p.hist);
         let off = out.frame_tables.len();
         out.frame_tables.extend(p.frame_tables);
         out.inputs.extend(p.inputs.into_iter().map(|mut i| {

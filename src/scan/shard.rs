@@ -32,11 +32,11 @@ use crate::histogram::{Group, Histogram, HistogramSet};
 use crate::ingest::pair_table::ColumnCheck;
 use crate::ingest::{IngestOptions, resolve};
 use crate::intensity::JsMethod;
-use crate::intensity::table::{PairScores, scores_batch, scores_schema};
+use crate::intensity::table::PairScores;
 use crate::io::{AtomicFile, BatchWriter, Staging, read_batches};
 use crate::model::GmrModel;
 use crate::pairs::quality::Flag;
-use crate::pairs::{ExtractOptions, SourceSummary};
+use crate::pairs::{ExtractOptions, SourceSummary, frame_groups};
 use crate::sample::Per;
 use crate::{Error, Result};
 
@@ -77,8 +77,8 @@ impl Shard {
     /// `I/N`, or `auto` / `auto/N` from the scheduler's environment (`env` looks a variable
     /// up): a Kubernetes Indexed Job's `JOB_COMPLETION_INDEX` (its count is the Job's
     /// `completions`, which the pod is not told: give it as `auto/N`), or a Slurm job array's
-    /// `SLURM_ARRAY_TASK_ID` counted from `SLURM_ARRAY_TASK_MIN` in steps of
-    /// `SLURM_ARRAY_TASK_STEP`, of `SLURM_ARRAY_TASK_COUNT` tasks.
+    /// `SLURM_ARRAY_TASK_ID` (the count from `auto/N`, or `SLURM_ARRAY_TASK_COUNT` when the
+    /// array is `0-(N-1)`: MIN 0, MAX N-1, step 1).
     pub fn parse(spec: &str, env: impl Fn(&str) -> Option<String>) -> Result<Shard> {
         let bad = |msg: String| Error::setting("shard", msg);
         let num = |s: &str, what: &str| -> Result<usize> {
@@ -106,39 +106,26 @@ impl Shard {
             return Shard::new(index, count);
         }
         if let Some(id) = env("SLURM_ARRAY_TASK_ID") {
-            let id = num(&id, "SLURM_ARRAY_TASK_ID")?;
-            let min = match env("SLURM_ARRAY_TASK_MIN") {
-                Some(m) => num(&m, "SLURM_ARRAY_TASK_MIN")?,
-                None => 0,
-            };
-            let step = match env("SLURM_ARRAY_TASK_STEP") {
-                Some(s) => num(&s, "SLURM_ARRAY_TASK_STEP")?.max(1),
-                None => 1,
-            };
-            if id < min || (id - min) % step != 0 {
-                return Err(bad(format!(
-                    "SLURM_ARRAY_TASK_ID {id} is not in the array {min}, {}, ... (step {step})",
-                    min + step
-                )));
-            }
-            let from_env = match env("SLURM_ARRAY_TASK_COUNT") {
-                Some(c) => Some(num(&c, "SLURM_ARRAY_TASK_COUNT")?),
-                None => None,
-            };
-            let count = match (count, from_env) {
-                (Some(a), Some(b)) if a != b => {
-                    return Err(bad(format!(
-                        "shard count {a} given, but SLURM_ARRAY_TASK_COUNT is {b}"
-                    )));
-                }
-                (Some(a), _) | (None, Some(a)) => a,
-                (None, None) => {
+            // The task id is the shard: a failed task resubmitted alone (`--array=3`) is still
+            // shard 3. The count comes from auto/N, or from an array 0..COUNT-1 in steps of 1.
+            let index = num(&id, "SLURM_ARRAY_TASK_ID")?;
+            let var = |k: &str| env(k).map(|v| num(&v, k)).transpose();
+            let (min, max, step, n) = (
+                var("SLURM_ARRAY_TASK_MIN")?,
+                var("SLURM_ARRAY_TASK_MAX")?,
+                var("SLURM_ARRAY_TASK_STEP")?,
+                var("SLURM_ARRAY_TASK_COUNT")?,
+            );
+            let count = match (count, min, max, step, n) {
+                (Some(c), ..) => c,
+                (None, Some(0), Some(max), Some(1) | None, Some(n)) if max + 1 == n => n,
+                _ => {
                     return Err(bad(
-                        "SLURM_ARRAY_TASK_COUNT is not set: give the shard count as auto/N".into(),
+                        "a Slurm array task is shard SLURM_ARRAY_TASK_ID: give the shard count as auto/N (it is taken from the array only for --array=0-(N-1))".into(),
                     ));
                 }
             };
-            return Shard::new((id - min) / step, count);
+            return Shard::new(index, count);
         }
         Err(bad(
             "auto: neither JOB_COMPLETION_INDEX (Kubernetes Indexed Job) nor SLURM_ARRAY_TASK_ID (Slurm job array) is set".into(),
@@ -214,6 +201,8 @@ impl Settings {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Manifest {
     format: String,
+    /// The cf-scan that wrote it (every shard of a run must be the same).
+    cf_scan_version: String,
     shard: Shard,
     /// Inputs of the whole run (resolved) and the digest of their paths.
     run_inputs: usize,
@@ -307,7 +296,7 @@ pub fn scan_shard(
         .iter()
         .map(|i| i.path().display().to_string())
         .collect();
-    let staging = Staging::new(&out, opts.force)?;
+    let staging = Staging::replacing(&out, opts.force)?;
     let dir = staging.dir.clone();
     let mine: Vec<_> = resolved
         .inputs
@@ -321,6 +310,7 @@ pub fn scan_shard(
     model.write(&dir.join("model.json"))?;
     let manifest = Manifest {
         format: FORMAT.into(),
+        cf_scan_version: env!("CARGO_PKG_VERSION").into(),
         shard,
         run_inputs: paths.len(),
         run_inputs_digest: digest(&paths),
@@ -342,16 +332,18 @@ pub fn scan_shard(
     Ok(report)
 }
 
-/// The extra columns of a partial's `scores.parquet` after the scores table's.
+/// A partial's `scores.parquet`: the scores table's columns, with `js` and `w2` as written by
+/// the scorer (not null: a NaN keeps its bits), and each frame's sample index and eligibility.
 fn partial_scores_schema() -> SchemaRef {
-    let mut fields: Vec<Field> = scores_schema(false)
-        .fields()
-        .iter()
-        .map(|f| f.as_ref().clone())
-        .collect();
-    fields.push(Field::new("sample", DataType::UInt64, false));
-    fields.push(Field::new("eligible", DataType::Boolean, false));
-    Arc::new(Schema::new(fields))
+    Arc::new(Schema::new(vec![
+        Field::new("pair_id", DataType::Utf8, false),
+        Field::new("frame", DataType::Int64, false),
+        Field::new("t_s", DataType::Float64, false),
+        Field::new("js", DataType::Float64, false),
+        Field::new("w2", DataType::Float64, false),
+        Field::new("sample", DataType::UInt64, false),
+        Field::new("eligible", DataType::Boolean, false),
+    ]))
 }
 
 fn labels_schema() -> SchemaRef {
@@ -412,21 +404,34 @@ fn write_partial(
                 .collect(),
         });
         if !input.scored.is_empty() {
-            let scores: Vec<PairScores> = input.scored.iter().map(|s| s.scores.clone()).collect();
-            let base = scores_batch(&scores, 0, false);
-            let mut cols: Vec<ArrayRef> = base.columns().to_vec();
-            cols.push(Arc::new(UInt64Array::from_iter_values(
-                input
-                    .scored
-                    .iter()
-                    .flat_map(|s| s.scores.sample.iter().map(|&i| i as u64)),
-            )));
-            cols.push(Arc::new(BooleanArray::from_iter(
-                input
-                    .scored
-                    .iter()
-                    .flat_map(|s| s.eligible.iter().map(|&e| Some(e))),
-            )));
+            let sc = || input.scored.iter().map(|s| &s.scores);
+            let cols: Vec<ArrayRef> = vec![
+                Arc::new(StringArray::from(
+                    sc().flat_map(|s| std::iter::repeat_n(s.pair_id.as_str(), s.frame.len()))
+                        .collect::<Vec<&str>>(),
+                )),
+                Arc::new(Int64Array::from_iter_values(
+                    sc().flat_map(|s| s.frame.iter().copied()),
+                )),
+                Arc::new(Float64Array::from_iter_values(
+                    sc().flat_map(|s| s.t_s.iter().copied()),
+                )),
+                Arc::new(Float64Array::from_iter_values(
+                    sc().flat_map(|s| s.js.iter().copied()),
+                )),
+                Arc::new(Float64Array::from_iter_values(
+                    sc().flat_map(|s| s.w2.iter().copied()),
+                )),
+                Arc::new(UInt64Array::from_iter_values(
+                    sc().flat_map(|s| s.sample.iter().map(|&i| i as u64)),
+                )),
+                Arc::new(BooleanArray::from_iter(
+                    input
+                        .scored
+                        .iter()
+                        .flat_map(|s| s.eligible.iter().map(|&e| Some(e))),
+                )),
+            ];
             let batch = RecordBatch::try_new(schema.clone(), cols)
                 .map_err(|e| Error::output(dir.join("scores.parquet"), e))?;
             sw.write(&batch)?;
@@ -483,8 +488,7 @@ fn column<'a, T: 'static>(b: &'a RecordBatch, name: &str, file: &Path) -> Result
         .ok_or_else(|| Error::input(file, format!("no column `{name}` of the partial's type")))
 }
 
-/// Reads one partial directory back: its manifest and its partial.
-fn read_partial(dir: &Path, model: &GmrModel) -> Result<(Manifest, Partial)> {
+fn read_manifest(dir: &Path) -> Result<Manifest> {
     let mp = dir.join(MANIFEST);
     let text = std::fs::read_to_string(&mp).map_err(|e| Error::io(&mp, e))?;
     let m: Manifest = serde_json::from_str(&text).map_err(|e| {
@@ -499,6 +503,55 @@ fn read_partial(dir: &Path, model: &GmrModel) -> Result<(Manifest, Partial)> {
             format!("format `{}`, this cf-scan reads `{FORMAT}`", m.format),
         ));
     }
+    Ok(m)
+}
+
+/// The histogram counts of a manifest over the bins of `model` and its settings.
+fn histograms(m: &Manifest, model: &GmrModel, mp: &Path) -> Result<HistogramSet> {
+    let (js_bins, w2_bins) = make_bins(&m.settings.bins, model)?;
+    let mut hist = HistogramSet::new(vec![
+        ("js".into(), js_bins, "nats".into()),
+        ("w2".into(), w2_bins, "m/s²".into()),
+    ]);
+    for (g, hs) in &m.histograms {
+        if hs.len() != 2
+            || hs
+                .iter()
+                .zip(&hist.scores)
+                .any(|(h, (_, b, _))| h.counts.len() != b.len())
+        {
+            return Err(Error::input(
+                mp,
+                "histogram counts do not match the bins of its model and settings",
+            ));
+        }
+        hist.groups.insert(g.clone(), hs.clone());
+    }
+    Ok(hist)
+}
+
+/// Reads one partial directory back: its manifest and its partial.
+fn read_partial(dir: &Path, model: &GmrModel) -> Result<(Manifest, Partial)> {
+    let mp = dir.join(MANIFEST);
+    let m = read_manifest(dir)?;
+    Shard::new(m.shard.index, m.shard.count).map_err(|e| Error::input(&mp, e.to_string()))?;
+    if let Some(e) = m.inputs.iter().find(|e| {
+        !m.shard.owns(e.index)
+            || e.index >= m.run_inputs
+            || e.read.as_ref().is_some_and(|r| r.pairs != e.pairs.len())
+            || e.row_group.is_some() == e.pairs.is_empty()
+    }) {
+        return Err(Error::input(
+            &mp,
+            format!(
+                "input {} ({}) does not fit shard {} of {} of a run of {} inputs, or its pairs do not match",
+                e.index, e.path, m.shard.index, m.shard.count, m.run_inputs
+            ),
+        ));
+    }
+    if m.inputs.windows(2).any(|w| w[0].index >= w[1].index) {
+        return Err(Error::input(&mp, "inputs not in increasing order"));
+    }
     let sp = dir.join("scores.parquet");
     let mut rows: Vec<(String, i64, f64, f64, f64, usize, bool)> = Vec::new();
     for b in read_batches(&sp)? {
@@ -509,14 +562,17 @@ fn read_partial(dir: &Path, model: &GmrModel) -> Result<(Manifest, Partial)> {
         let w2 = column::<Float64Array>(&b, "w2", &sp)?;
         let sample = column::<UInt64Array>(&b, "sample", &sp)?;
         let el = column::<BooleanArray>(&b, "eligible", &sp)?;
-        let val = |a: &Float64Array, i: usize| if a.is_null(i) { f64::NAN } else { a.value(i) };
+        let cols: [&dyn Array; 7] = [id, frame, t, js, w2, sample, el];
+        if cols.iter().any(|c| c.null_count() > 0) {
+            return Err(Error::input(&sp, "null values in a partial's scores"));
+        }
         for i in 0..b.num_rows() {
             rows.push((
                 id.value(i).to_string(),
                 frame.value(i),
                 t.value(i),
-                val(js, i),
-                val(w2, i),
+                js.value(i),
+                w2.value(i),
                 sample.value(i) as usize,
                 el.value(i),
             ));
@@ -529,6 +585,10 @@ fn read_partial(dir: &Path, model: &GmrModel) -> Result<(Manifest, Partial)> {
         let reacting = column::<BooleanArray>(&b, "reacting", &lp)?;
         let js = column::<Float64Array>(&b, "js", &lp)?;
         let w2 = column::<Float64Array>(&b, "w2", &lp)?;
+        let cols: [&dyn Array; 4] = [input, reacting, js, w2];
+        if cols.iter().any(|c| c.null_count() > 0) {
+            return Err(Error::input(&lp, "null values in a partial's labels"));
+        }
         for i in 0..b.num_rows() {
             let l = labels.entry(input.value(i) as usize).or_default();
             if reacting.value(i) {
@@ -592,6 +652,12 @@ fn read_partial(dir: &Path, model: &GmrModel) -> Result<(Manifest, Partial)> {
                         format!("a row of pair `{id}` where the manifest has `{}`", p.id),
                     ));
                 }
+                if s.sample.last().is_some_and(|&l| sample <= l) {
+                    return Err(Error::input(
+                        &sp,
+                        format!("pair `{id}`: sample indices not increasing"),
+                    ));
+                }
                 s.frame.push(frame);
                 s.t_s.push(t);
                 s.js.push(js);
@@ -616,27 +682,26 @@ fn read_partial(dir: &Path, model: &GmrModel) -> Result<(Manifest, Partial)> {
             labels: labels.remove(&e.index).unwrap_or_default(),
         });
     }
-    let (js_bins, w2_bins) = make_bins(&m.settings.bins, model)?;
-    let mut hist = HistogramSet::new(vec![
-        ("js".into(), js_bins, "nats".into()),
-        ("w2".into(), w2_bins, "m/s²".into()),
-    ]);
-    for (g, hs) in &m.histograms {
-        if hs.len() != 2
-            || hs
-                .iter()
-                .zip(&hist.scores)
-                .any(|(h, (_, b, _))| h.counts.len() != b.len())
-        {
-            return Err(Error::input(
-                &mp,
-                "histogram counts do not match the bins of its model and settings",
-            ));
-        }
-        hist.groups.insert(g.clone(), hs.clone());
+    if let Some(i) = labels.keys().next() {
+        return Err(Error::input(
+            &lp,
+            format!("labels of input {i}, which the partial does not hold"),
+        ));
     }
+    let frames = dir.join("frames.parquet");
+    let groups: Vec<usize> = m.inputs.iter().filter_map(|e| e.row_group).collect();
+    if groups != (0..groups.len()).collect::<Vec<_>>() || frame_groups(&frames)? != groups.len() {
+        return Err(Error::input(
+            &frames,
+            format!(
+                "its row groups do not match the {} inputs with pairs of {MANIFEST}",
+                groups.len()
+            ),
+        ));
+    }
+    let hist = histograms(&m, model, &mp)?;
     let part = Partial {
-        frame_tables: vec![dir.join("frames.parquet")],
+        frame_tables: vec![frames],
         inputs,
         hist,
     };
@@ -656,6 +721,8 @@ pub fn merge_parts(
     let first = parts
         .first()
         .ok_or_else(|| Error::Data("no shard's partial to merge".into()))?;
+    // The output directory is checked before the partials are read.
+    let staging = Staging::new(out, force)?;
     let model_path = first.join("model.json");
     let model_bytes = std::fs::read(&model_path).map_err(|e| Error::io(&model_path, e))?;
     let model = GmrModel::read(&model_path)?;
@@ -693,6 +760,13 @@ pub fn merge_parts(
                     m.run_inputs,
                     first.display(),
                     m0.run_inputs
+                ))
+            } else if m.cf_scan_version != m0.cf_scan_version {
+                Some(format!(
+                    "was written by cf-scan {}, {} by {}",
+                    m.cf_scan_version,
+                    first.display(),
+                    m0.cf_scan_version
                 ))
             } else if m.settings != m0.settings {
                 Some(format!(
@@ -753,7 +827,13 @@ pub fn merge_parts(
     let t = Instant::now();
     let part = merge(partials)?;
     let seen = part.inputs.len();
-    if seen != m0.run_inputs {
+    if seen != m0.run_inputs
+        || part
+            .inputs
+            .iter()
+            .enumerate()
+            .any(|(k, i)| i.read.index != k)
+    {
         return Err(Error::Data(format!(
             "the shards hold {seen} of the run's {} inputs",
             m0.run_inputs
@@ -762,7 +842,6 @@ pub fn merge_parts(
     let reads: Vec<InputRead> = part.inputs.iter().map(|i| i.read.clone()).collect();
     check_some_pairs(&reads)?;
     let opts = settings.options(model_path.clone(), force);
-    let staging = Staging::new(out, force)?;
     let stages = vec![("merge".to_string(), t.elapsed().as_secs_f64())];
     let run = summary::RunInfo {
         inputs: &command_inputs,
@@ -784,6 +863,42 @@ pub fn merge_parts(
     )?;
     staging.commit()?;
     Ok(report)
+}
+
+/// The histogram counts of partial directories (any subset of a run's shards) added up, over
+/// the bins of their model: the population histograms of the inputs they hold, without reading
+/// their scores. All must be scored under the same model with the same bins.
+pub fn merge_histograms(parts: &[PathBuf]) -> Result<HistogramSet> {
+    let first = parts
+        .first()
+        .ok_or_else(|| Error::Data("no shard's partial to merge".into()))?;
+    let model = GmrModel::read(&first.join("model.json"))?;
+    let mut out: Option<HistogramSet> = None;
+    for dir in parts {
+        let m = read_manifest(dir)?;
+        let mp = dir.join(MANIFEST);
+        let mine = GmrModel::read(&dir.join("model.json"))?;
+        if mine != model {
+            return Err(Error::input(
+                dir.join("model.json"),
+                format!("another model than {}", first.join("model.json").display()),
+            ));
+        }
+        let h = histograms(&m, &model, &mp)?;
+        match out.as_mut() {
+            None => out = Some(h),
+            Some(o) => {
+                if o.scores != h.scores {
+                    return Err(Error::input(
+                        &mp,
+                        "other histogram bins than the first partial's",
+                    ));
+                }
+                o.absorb(h);
+            }
+        }
+    }
+    Ok(out.expect("at least one partial"))
 }
 
 #[cfg(test)]
@@ -821,24 +936,40 @@ mod tests {
         );
         assert!(Shard::parse("auto", &k8s).is_err());
         assert!(Shard::parse("auto/3", &k8s).is_err());
+        // --array=0-4: the count from the array.
         let slurm = env(&[
-            ("SLURM_ARRAY_TASK_ID", "7"),
-            ("SLURM_ARRAY_TASK_MIN", "1"),
-            ("SLURM_ARRAY_TASK_STEP", "2"),
+            ("SLURM_ARRAY_TASK_ID", "3"),
+            ("SLURM_ARRAY_TASK_MIN", "0"),
+            ("SLURM_ARRAY_TASK_MAX", "4"),
+            ("SLURM_ARRAY_TASK_STEP", "1"),
             ("SLURM_ARRAY_TASK_COUNT", "5"),
         ]);
         assert_eq!(
             Shard::parse("auto", &slurm).unwrap(),
             Shard { index: 3, count: 5 }
         );
-        assert!(Shard::parse("auto/4", &slurm).is_err());
-        let off = env(&[
-            ("SLURM_ARRAY_TASK_ID", "4"),
-            ("SLURM_ARRAY_TASK_MIN", "1"),
-            ("SLURM_ARRAY_TASK_STEP", "2"),
-            ("SLURM_ARRAY_TASK_COUNT", "5"),
+        assert_eq!(
+            Shard::parse("auto/5", &slurm).unwrap(),
+            Shard { index: 3, count: 5 }
+        );
+        // Task 3 resubmitted alone (--array=3): still shard 3, of the N given.
+        let again = env(&[
+            ("SLURM_ARRAY_TASK_ID", "3"),
+            ("SLURM_ARRAY_TASK_MIN", "3"),
+            ("SLURM_ARRAY_TASK_MAX", "3"),
+            ("SLURM_ARRAY_TASK_COUNT", "1"),
         ]);
-        assert!(Shard::parse("auto", &off).is_err());
+        assert_eq!(
+            Shard::parse("auto/5", &again).unwrap(),
+            Shard { index: 3, count: 5 }
+        );
+        assert!(
+            Shard::parse("auto", &again)
+                .unwrap_err()
+                .to_string()
+                .contains("auto/N")
+        );
+        assert!(Shard::parse("auto/3", &again).is_err());
         let s = Shard { index: 1, count: 3 };
         assert_eq!(
             (0..7).filter(|&i| s.owns(i)).collect::<Vec<_>>(),
@@ -846,6 +977,26 @@ mod tests {
         );
         assert_eq!(s.dir(Path::new("parts/{shard}")), PathBuf::from("parts/1"));
         assert_eq!(s.dir(Path::new("parts/x")), PathBuf::from("parts/x"));
+    }
+
+    /// serde_json writes NaN as null; the figures of reading read back (a fleet log with a
+    /// single ego message has no sample rate).
+    #[test]
+    fn figures_that_are_not_numbers_read_back() {
+        let s = SourceSummary {
+            source_rate_hz: f64::NAN,
+            ..SourceSummary::default()
+        };
+        let e = ReadEntry {
+            summary: s,
+            checks: Vec::new(),
+            pairs: 0,
+            rows: 0,
+        };
+        let text = serde_json::to_string(&e).unwrap();
+        assert!(text.contains("\"source_rate_hz\":null"), "{text}");
+        let back: ReadEntry = serde_json::from_str(&text).unwrap();
+        assert!(back.summary.source_rate_hz.is_nan());
     }
 
     #[test]

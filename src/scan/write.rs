@@ -29,6 +29,24 @@ pub fn for_each_group(
     for (ii, input) in part.inputs.iter().enumerate() {
         if let Some((t, g)) = input.group {
             let pairs = read_frame_group(&part.frame_tables[t], g)?;
+            let mismatch = pairs.iter().zip(&input.scored).find(|(p, s)| {
+                p.pair_id != s.scores.pair_id
+                    || s.scores
+                        .sample
+                        .last()
+                        .is_some_and(|&i| i >= p.samples.len())
+            });
+            if let Some((p, s)) = mismatch {
+                return Err(Error::input(
+                    &part.frame_tables[t],
+                    format!(
+                        "row group {g}: pair `{}` where its partial has `{}` with {} scored samples",
+                        p.pair_id,
+                        s.scores.pair_id,
+                        s.scores.sample.len()
+                    ),
+                ));
+            }
             if pairs.len() != input.scored.len() {
                 return Err(Error::input(
                     &part.frame_tables[t],
@@ -91,7 +109,6 @@ pub fn write_subsets_and_review(
     let mut pi = 0usize;
     for_each_group(part, |ii, pairs| {
         for (p, s) in pairs.iter().zip(&part.inputs[ii].scored) {
-            debug_assert_eq!(s.scores.pair_id, p.pair_id);
             for (si, (w, rows)) in writers.iter_mut().enumerate() {
                 let sel = &f.selections[si][pi];
                 for &k in &sel.rows {

@@ -252,11 +252,14 @@ pub struct ColumnCheck {
     pub derived_from: String,
     pub samples: usize,
     /// Largest absolute difference, in SI units.
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub max_abs_diff: f64,
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub mean_abs_diff: f64,
     /// Samples whose difference exceeds the tolerance.
     pub over_tolerance: usize,
     /// Tolerance used, SI units.
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub tolerance: f64,
 }
 
