@@ -35,7 +35,7 @@ t0 = time.perf_counter()
 run("scan", "data", "--model", "model.json", "--out", "single", *flags)
 cli_s = time.perf_counter() - t0
 import json
-frames = json.load(open("single/summary.json"))["scoring"]["frames"]
+frames = json.load(open("single/summary.json"))["scoring"]["scored_frames"]
 print(f"cf-scan scan: {frames} frames in {cli_s:.1f} s ({frames / cli_s:.0f} frames/s), 2 threads")
 
 ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
