@@ -26,16 +26,5 @@ pub struct Args {
 pub fn run(a: Args, quiet: bool) -> Result<()> {
     let bars = super::Bars::new(quiet);
     let report = merge_parts(&a.parts, &a.out, a.force, &bars)?;
-    super::scan::print_report(&report, a.json);
-    println!(
-        "open the review recording with the rerun viewer 0.36: rerun {}",
-        a.out.join("review.rrd").display()
-    );
-    if report.failed > 0 {
-        return Err(cf_scan::Error::Usage(format!(
-            "{} input(s) could not be read (listed above and in summary.json); the scan used the others",
-            report.failed
-        )));
-    }
-    Ok(())
+    super::scan::finish(&report, &a.out, a.json)
 }

@@ -194,10 +194,16 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         return Ok(());
     }
     let report = scan(&a.inputs, &a.out, &opts, &bars)?;
-    print_report(&report, a.json);
+    finish(&report, &a.out, a.json)
+}
+
+/// Prints a scan's report and where its recording is; an error when inputs could not be read
+/// (`scan` and `merge`).
+pub fn finish(report: &ScanReport, out: &std::path::Path, json: bool) -> Result<()> {
+    print_report(report, json);
     println!(
         "open the review recording with the rerun viewer 0.36: rerun {}",
-        a.out.join("review.rrd").display()
+        out.join("review.rrd").display()
     );
     if report.failed > 0 {
         return Err(cf_scan::Error::Usage(format!(

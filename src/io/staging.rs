@@ -27,22 +27,7 @@ impl Staging {
     pub fn new(out: &Path, force: bool) -> Result<Staging> {
         let pid = super::unique_suffix();
         if out.exists() {
-            if !out.is_dir() {
-                return Err(Error::OutputDir {
-                    path: out.to_path_buf(),
-                    why: "exists and is not a directory",
-                });
-            }
-            let non_empty = std::fs::read_dir(out)
-                .map_err(|e| Error::io(out, e))?
-                .next()
-                .is_some();
-            if non_empty && !force {
-                return Err(Error::OutputDir {
-                    path: out.to_path_buf(),
-                    why: NOT_EMPTY,
-                });
-            }
+            Self::check_existing(out, force)?;
             let dir = out.join(format!(".cf-scan-partial-{pid}"));
             std::fs::create_dir(&dir).map_err(|e| Error::io(&dir, e))?;
             Ok(Staging {
@@ -84,28 +69,34 @@ impl Staging {
     /// fails. For directories that hold only cf-scan's files (a shard's partial).
     pub fn replacing(out: &Path, force: bool) -> Result<Staging> {
         if out.exists() {
-            if !out.is_dir() {
-                return Err(Error::OutputDir {
-                    path: out.to_path_buf(),
-                    why: "exists and is not a directory",
-                });
-            }
-            let non_empty = std::fs::read_dir(out)
-                .map_err(|e| Error::io(out, e))?
-                .next()
-                .is_some();
-            if non_empty && !force {
-                return Err(Error::OutputDir {
-                    path: out.to_path_buf(),
-                    why: NOT_EMPTY,
-                });
-            }
+            Self::check_existing(out, force)?;
         }
         let mut s = Staging::new(&Self::absent(out), false)?;
         s.out = out.to_path_buf();
         // Without force, the plain rename of commit fails if another writer got there first.
         s.swap = force;
         Ok(s)
+    }
+
+    /// An existing `out` must be a directory, and empty unless `force`.
+    fn check_existing(out: &Path, force: bool) -> Result<()> {
+        if !out.is_dir() {
+            return Err(Error::OutputDir {
+                path: out.to_path_buf(),
+                why: "exists and is not a directory",
+            });
+        }
+        let non_empty = std::fs::read_dir(out)
+            .map_err(|e| Error::io(out, e))?
+            .next()
+            .is_some();
+        if non_empty && !force {
+            return Err(Error::OutputDir {
+                path: out.to_path_buf(),
+                why: NOT_EMPTY,
+            });
+        }
+        Ok(())
     }
 
     /// A sibling path of `out` that does not exist (where [`Staging::new`] stages as a whole).
