@@ -226,6 +226,11 @@ fn write_ros2_log(path: &Path, megabytes: u64) -> (u64, f64) {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
+    if args.len() >= 4 && args[1] == "write-ros2" {
+        // A log to profile: `bench_fleet write-ros2 PATH MEGABYTES`.
+        write_ros2_log(Path::new(&args[2]), args[3].parse().unwrap());
+        return;
+    }
     if args.len() >= 3 && (args[1] == "scan" || args[1] == "fleet") {
         let path = Path::new(&args[2]);
         let bytes = std::fs::metadata(path).unwrap().len() as f64;

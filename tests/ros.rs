@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use cf_scan::ingest::fleet::ros::schema::{Schema, Wire};
-use cf_scan::ingest::fleet::ros::wire::decode_named;
+use cf_scan::ingest::fleet::ros::wire::{Need, Val, decode_named, decode_need};
 use cf_scan::ingest::fleet::ros::write::encode;
 use cf_scan::ingest::fleet::ros2_writer::{self, convert_recording_ros2};
 use cf_scan::ingest::fleet::vehicle::VehicleInfo;
@@ -546,9 +546,24 @@ fn malformed_cdr_is_an_error_never_a_panic() {
     let m = json!({"header": {"frame_id": "map"}, "objects": [autoware_obj(3, 1, (10.0, 0.0, 0.0), 20.0, 0.0, 4.5)]});
     let good = encode(&s, &m).unwrap();
     assert!(decode_named(&s, &good).is_ok());
+    // The decoder skips what the layout does not read, with the same length checks: every
+    // truncation fails in the projected decode too, and it extracts what a full decode does.
+    let layout =
+        cf_scan::ingest::fleet::ros::layout::builtin("autoware_perception_msgs/msg/TrackedObjects")
+            .unwrap();
+    let compiled = cf_scan::ingest::fleet::ros::layout::Compiled::new(&layout, &s).unwrap();
+    let need = compiled.need(&s);
+    assert_ne!(need, Need::All);
+    let projected = decode_need(&s, &good, &need, 0).unwrap();
+    assert!(projected.vals.contains(&Val::Skip));
+    assert_eq!(
+        compiled.extract(&projected).unwrap(),
+        compiled.extract(&decode_named(&s, &good).unwrap()).unwrap()
+    );
     for n in 0..good.len() {
         let e = decode_named(&s, &good[..n]).unwrap_err();
         assert!(!e.is_empty());
+        assert!(decode_need(&s, &good[..n], &need, 0).is_err(), "{n}");
     }
     // The frame id's length (offset 4 + 8 of the stamp) claims 2^31 bytes.
     let mut bad = good.clone();
@@ -833,11 +848,8 @@ fn wire_details_against_hand_laid_bytes() {
     b.extend_from_slice(&5u32.to_le_bytes());
     b.extend_from_slice(&0u32.to_le_bytes());
     b.extend_from_slice(&2.5f64.to_le_bytes());
-    let v = decode_named(&s, &b).unwrap();
-    let cf_scan::ingest::fleet::ros::wire::Val::Msg(_, f) = v else {
-        panic!()
-    };
-    assert_eq!(f[2].as_f64(), Some(2.5));
+    let d = decode_named(&s, &b).unwrap();
+    assert_eq!(d.field(d.root, 2).unwrap().as_f64(), Some(2.5));
     // CDR: `string s` then `float64 x` (aligned to 8 from the end of the 4-byte header).
     let s = Schema::compile("a/msg/S", "string s\nfloat64 x\n", Wire::Cdr).unwrap();
     for (len, body) in [(0u32, vec![]), (1, vec![0u8])] {
@@ -848,13 +860,13 @@ fn wire_details_against_hand_laid_bytes() {
             b.push(0);
         }
         b.extend_from_slice(&(-1.25f64).to_le_bytes());
-        let v = decode_named(&s, &b).unwrap();
-        let cf_scan::ingest::fleet::ros::wire::Val::Msg(_, f) = v else {
-            panic!()
-        };
+        let d = decode_named(&s, &b).unwrap();
         assert_eq!(
-            (f[0].clone(), f[1].as_f64()),
-            (cf_scan::ingest::fleet::ros::wire::Val::S(""), Some(-1.25))
+            (
+                d.field(d.root, 0).unwrap(),
+                d.field(d.root, 1).unwrap().as_f64()
+            ),
+            (Val::S(""), Some(-1.25))
         );
         let mut x2 = b.clone();
         x2[1] = 7;

@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 
 use super::schema::{Schema, Ty};
-use super::wire::Val;
+use super::wire::{Decoded, Need, Val};
 
 /// What a channel carries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -358,31 +358,25 @@ impl Path {
         Ok((Path(steps), ty))
     }
 
-    pub fn get<'a>(&self, v: &Val<'a>) -> Option<Val<'a>> {
-        let mut cur: Option<Val<'a>> = None;
-        for st in &self.0 {
-            let base = cur.as_ref().unwrap_or(v);
-            let next = match (st, base) {
-                (Step::Field(i), Val::Msg(_, fs)) => fs.get(*i)?.clone(),
-                (Step::Index(k), a) => a.index(*k)?,
-                _ => return None,
-            };
-            cur = Some(next);
-        }
-        cur
-    }
-
-    /// Like [`Path::get`] but borrows (for lists).
-    pub fn get_ref<'v, 'a>(&self, v: &'v Val<'a>) -> Option<&'v Val<'a>> {
+    /// The value at this path from `v` (`None` where a step does not apply).
+    pub fn get<'a>(&self, d: &Decoded<'a>, v: Val<'a>) -> Option<Val<'a>> {
         let mut cur = v;
         for st in &self.0 {
-            cur = match (st, cur) {
-                (Step::Field(i), Val::Msg(_, fs)) => fs.get(*i)?,
-                (Step::Index(k), Val::Arr(a)) => a.get(*k)?,
-                _ => return None,
+            cur = match st {
+                Step::Field(i) => d.field(cur, *i)?,
+                Step::Index(k) => d.index(cur, *k)?,
             };
         }
         Some(cur)
+    }
+
+    /// The field indices of the path (array indices left out: a [`Need`] covers every
+    /// element).
+    fn fields(&self) -> impl Iterator<Item = usize> + '_ {
+        self.0.iter().filter_map(|s| match s {
+            Step::Field(i) => Some(*i),
+            Step::Index(_) => None,
+        })
     }
 }
 
@@ -400,8 +394,8 @@ impl VecPath {
             y: Path::resolve(schema, t, &format!("{path}.y"))?.0,
         })
     }
-    fn get(&self, v: &Val) -> Option<(f64, f64)> {
-        Some((self.x.get(v)?.as_f64()?, self.y.get(v)?.as_f64()?))
+    fn get(&self, d: &Decoded, v: Val) -> Option<(f64, f64)> {
+        Some((self.x.get(d, v)?.as_f64()?, self.y.get(d, v)?.as_f64()?))
     }
 }
 
@@ -415,13 +409,9 @@ impl QuatPath {
         Ok(QuatPath([p("x")?, p("y")?, p("z")?, p("w")?]))
     }
     /// Yaw, rad; `None` for a zero (unset) quaternion.
-    fn yaw(&self, v: &Val) -> Option<f64> {
-        let q: Vec<f64> = self
-            .0
-            .iter()
-            .map(|p| p.get(v).and_then(|x| x.as_f64()))
-            .collect::<Option<_>>()?;
-        let (x, y, z, w) = (q[0], q[1], q[2], q[3]);
+    fn yaw(&self, d: &Decoded, v: Val) -> Option<f64> {
+        let c = |i: usize| self.0[i].get(d, v).and_then(|x| x.as_f64());
+        let (x, y, z, w) = (c(0)?, c(1)?, c(2)?, c(3)?);
         if x == 0.0 && y == 0.0 && z == 0.0 && w == 0.0 {
             return None;
         }
@@ -444,9 +434,9 @@ impl StampPath {
         r("sec", "nanosec").or_else(|e| r("secs", "nsecs").map_err(|_| e))
     }
     /// Nanoseconds; `None` when unset (zero).
-    fn ns(&self, v: &Val) -> Option<i64> {
-        let s = self.0.get(v)?.as_i64()?;
-        let n = self.1.get(v)?.as_i64()?;
+    fn ns(&self, d: &Decoded, v: Val) -> Option<i64> {
+        let s = self.0.get(d, v)?.as_i64()?;
+        let n = self.1.get(d, v)?.as_i64()?;
         let t = s.checked_mul(1_000_000_000)?.checked_add(n)?;
         (t != 0).then_some(t)
     }
@@ -612,14 +602,71 @@ impl Compiled {
         })
     }
 
+    /// The fields [`Compiled::extract`] reads, for the decoder to decode (and skip the rest).
+    pub fn need(&self, schema: &Schema) -> Need {
+        let r = schema.root;
+        let mut need = Need::Fields(Vec::new());
+        let mut add = |prefix: &[&Path], p: &Path| {
+            let fields: Vec<usize> = prefix
+                .iter()
+                .flat_map(|q| q.fields())
+                .chain(p.fields())
+                .collect();
+            need.add(schema, r, &fields);
+        };
+        match self {
+            Compiled::Ego(c) => {
+                let c = &**c;
+                for p in [
+                    &c.stamp.0, &c.stamp.1, &c.frame, &c.pos.x, &c.pos.y, &c.speed,
+                ] {
+                    add(&[], p);
+                }
+                for p in c.quat.0.iter().chain(&c.child).chain(&c.yaw_rate) {
+                    add(&[], p);
+                }
+            }
+            Compiled::Accel { stamp, accel } => {
+                for p in [&stamp.0, &stamp.1, accel] {
+                    add(&[], p);
+                }
+            }
+            Compiled::Objects(c) => {
+                let c = &**c;
+                for p in [&c.stamp.0, &c.stamp.1, &c.frame] {
+                    add(&[], p);
+                }
+                let l = &[&c.list][..];
+                for p in [&c.id, &c.pos.x, &c.pos.y, &c.length] {
+                    add(l, p);
+                }
+                let q = c.quat.iter().flat_map(|q| q.0.iter());
+                let va = c.vel.iter().chain(&c.acc).flat_map(|v| [&v.x, &v.y]);
+                for p in q.chain(va) {
+                    add(l, p);
+                }
+                match &c.class_list {
+                    None => add(l, &c.class),
+                    Some((lp, prob)) => {
+                        for p in std::iter::once(&c.class).chain(prob) {
+                            add(&[&c.list, lp], p);
+                        }
+                    }
+                }
+            }
+        }
+        need
+    }
+
     /// The quantities of one decoded message, or why it has none.
-    pub fn extract(&self, v: &Val) -> Result<Extracted, String> {
+    pub fn extract(&self, d: &Decoded) -> Result<Extracted, String> {
+        let v = d.root;
         let f = |p: &Path, what: &str| {
-            p.get(v)
+            p.get(d, v)
                 .and_then(|x| x.as_f64())
                 .ok_or_else(|| format!("no number at the {what} field"))
         };
-        let text = |p: &Path| match p.get(v) {
+        let text = |p: &Path| match p.get(d, v) {
             Some(Val::S(s)) => s.to_string(),
             _ => String::new(),
         };
@@ -634,14 +681,14 @@ impl Compiled {
                     speed,
                     yaw_rate,
                 } = &**c;
-                let (x, y) = pos.get(v).ok_or("no ego position")?;
+                let (x, y) = pos.get(d, v).ok_or("no ego position")?;
                 Ok(Extracted::Ego(EgoPose {
-                    stamp_ns: stamp.ns(v),
+                    stamp_ns: stamp.ns(d, v),
                     frame: text(frame),
                     child_frame: child.as_ref().map(text).unwrap_or_default(),
                     x,
                     y,
-                    yaw: quat.yaw(v).unwrap_or(0.0),
+                    yaw: quat.yaw(d, v).unwrap_or(0.0),
                     v: f(speed, "speed")?,
                     yaw_rate: match yaw_rate {
                         Some(p) => f(p, "yaw rate")?,
@@ -650,74 +697,71 @@ impl Compiled {
                 }))
             }
             Compiled::Accel { stamp, accel } => {
-                Ok(Extracted::Accel(stamp.ns(v), f(accel, "acceleration")?))
+                Ok(Extracted::Accel(stamp.ns(d, v), f(accel, "acceleration")?))
             }
-            Compiled::Objects(c) => c.extract(v).map(Extracted::Objects),
+            Compiled::Objects(c) => c.extract(d).map(Extracted::Objects),
         }
     }
 }
 
 impl CompiledObjects {
-    fn extract(&self, v: &Val) -> Result<RawObjects, String> {
-        let frame = match self.frame.get(v) {
+    fn extract(&self, d: &Decoded) -> Result<RawObjects, String> {
+        let v = d.root;
+        let frame = match self.frame.get(d, v) {
             Some(Val::S(s)) => s.to_string(),
             _ => String::new(),
         };
-        let list = match self.list.get_ref(v) {
-            Some(Val::Arr(a)) => a.as_slice(),
-            _ => &[],
-        };
+        let list = self.list.get(d, v).map_or(&[][..], |l| d.elems(l));
         let mut objects = Vec::with_capacity(list.len());
-        for o in list {
-            let Some((x, y)) = self.pos.get(o) else {
+        for &o in list {
+            let Some((x, y)) = self.pos.get(d, o) else {
                 return Err("an object without a position".into());
             };
             let label = match &self.class_list {
-                None => self.class.get(o),
-                Some((lp, prob)) => match lp.get_ref(o) {
-                    Some(Val::Arr(hs)) => hs
-                        .iter()
-                        .map(|h| {
-                            let p = prob
-                                .as_ref()
-                                .and_then(|p| p.get(h))
-                                .and_then(|x| x.as_f64())
-                                .unwrap_or(0.0);
-                            (p, self.class.get(h))
-                        })
-                        .filter(|(p, _)| !p.is_nan())
-                        // The most probable hypothesis; the first of equals.
-                        .fold(
-                            None,
-                            |best: Option<(f64, Option<Val>)>, (p, l)| match best {
-                                Some((bp, _)) if bp >= p => best,
-                                _ => Some((p, l)),
-                            },
-                        )
-                        .and_then(|(_, l)| l),
-                    _ => None,
-                },
+                None => self.class.get(d, o),
+                Some((lp, prob)) => lp
+                    .get(d, o)
+                    .map_or(&[][..], |hs| d.elems(hs))
+                    .iter()
+                    .map(|&h| {
+                        let p = prob
+                            .as_ref()
+                            .and_then(|p| p.get(d, h))
+                            .and_then(|x| x.as_f64())
+                            .unwrap_or(0.0);
+                        (p, self.class.get(d, h))
+                    })
+                    .filter(|(p, _)| !p.is_nan())
+                    // The most probable hypothesis; the first of equals.
+                    .fold(
+                        None,
+                        |best: Option<(f64, Option<Val>)>, (p, l)| match best {
+                            Some((bp, _)) if bp >= p => best,
+                            _ => Some((p, l)),
+                        },
+                    )
+                    .and_then(|(_, l)| l),
             };
             let class = label
                 .as_ref()
                 .map_or(Class::Unknown, |l| self.classes.class(l));
             objects.push(RawObject {
-                track: self.id.get(o).and_then(|id| track_id(&id)),
+                track: self.id.get(d, o).and_then(|id| track_id(&id)),
                 class,
                 x,
                 y,
-                yaw: self.quat.as_ref().and_then(|q| q.yaw(o)),
-                vel: self.vel.as_ref().and_then(|p| p.get(o)),
-                acc: self.acc.as_ref().and_then(|p| p.get(o)),
+                yaw: self.quat.as_ref().and_then(|q| q.yaw(d, o)),
+                vel: self.vel.as_ref().and_then(|p| p.get(d, o)),
+                acc: self.acc.as_ref().and_then(|p| p.get(d, o)),
                 length: self
                     .length
-                    .get(o)
+                    .get(d, o)
                     .and_then(|x| x.as_f64())
                     .unwrap_or(f64::NAN),
             });
         }
         Ok(RawObjects {
-            stamp_ns: self.stamp.ns(v),
+            stamp_ns: self.stamp.ns(d, v),
             frame,
             velocity_frame: self.velocity_frame,
             objects,

@@ -44,13 +44,18 @@ pub struct RosChannel {
     pub type_name: String,
     pub schema: Schema,
     pub compiled: Compiled,
+    /// The fields `compiled` reads: the decoder skips the others.
+    pub need: wire::Need,
+    /// Values the last message decoded into (the next one's allocation).
+    last_len: std::cell::Cell<usize>,
 }
 
 impl RosChannel {
     /// Decodes and extracts one message.
     pub fn read(&self, data: &[u8]) -> Result<layout::Extracted, String> {
-        let v = wire::decode_named(&self.schema, data)?;
-        self.compiled.extract(&v)
+        let d = wire::decode_need(&self.schema, data, &self.need, self.last_len.get())?;
+        self.last_len.set(d.vals.len());
+        self.compiled.extract(&d)
     }
 }
 
@@ -103,10 +108,13 @@ pub fn channel_for(
     };
     let compiled = Compiled::new(&layout, &schema)
         .map_err(|e| format!("`{type_name}` as {}: {e}", layout.role().name()))?;
+    let need = compiled.need(&schema);
     Ok(Some(RosChannel {
         role: layout.role(),
         type_name,
         schema,
         compiled,
+        need,
+        last_len: std::cell::Cell::new(0),
     }))
 }

@@ -1,15 +1,19 @@
 //! Decoding one ROS message (CDR or ROS 1 serialisation) by walking its compiled [`Schema`].
 //!
 //! Hand-written because no crate decodes both serialisations from a runtime schema without
-//! building a map of owned strings per message (`re_ros_msg::deserialize` does, for CDR only):
-//! here strings borrow the payload and arrays of primitives are kept as byte slices until a
-//! field is read, which is what makes large object lists (36-element covariances per object)
-//! cheap to walk. Every length is checked against the bytes left before anything is allocated.
+//! building a map of owned strings per message (`re_ros_msg::deserialize` does, for CDR only).
+//! Here a message decodes into one flat vector of values (one allocation per message, none
+//! per struct), strings borrow the payload, arrays of primitives stay byte slices until an
+//! element is read, and a [`Need`] (the fields a layout reads, compiled once per channel)
+//! makes every other field a skip over its bytes: a 36-double covariance is one bounds check,
+//! a struct nobody reads allocates nothing. Every length is checked against the bytes left
+//! before anything is allocated, in skipped fields too.
 
 use super::schema::{MAX_DEPTH, Prim, Schema, Ty, Wire};
 
-/// A decoded value; strings and primitive arrays borrow the payload.
-#[derive(Debug, Clone, PartialEq)]
+/// A decoded value; strings and primitive arrays borrow the payload, structs and arrays of
+/// non-primitives index into [`Decoded::vals`].
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Val<'a> {
     F(f64),
     I(i64),
@@ -18,9 +22,96 @@ pub enum Val<'a> {
     S(&'a str),
     /// Primitive array: element type, big-endian, raw bytes.
     Prims(Prim, bool, &'a [u8]),
-    Arr(Vec<Val<'a>>),
-    /// Struct: type index into the schema, field values in schema order.
-    Msg(usize, Vec<Val<'a>>),
+    /// Array of non-primitives: its elements are `vals[start..start + len]`.
+    Arr {
+        start: usize,
+        len: usize,
+    },
+    /// Struct of schema type `ty`: its fields, in schema order, are `vals[start..]`.
+    Msg {
+        ty: usize,
+        start: usize,
+    },
+    /// A field the [`Need`] does not read (its bytes were skipped).
+    Skip,
+}
+
+/// Which fields of a message to decode; the others are skipped.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Need {
+    /// The whole value.
+    All,
+    /// A struct (or each element of an array of structs): per field, in schema order, what of
+    /// it to decode (`None`: skip it).
+    Fields(Vec<Option<Need>>),
+}
+
+impl Need {
+    /// Adds the field path `fields` (field indices from the root, array elements implied) of
+    /// `schema`, starting at struct `t`.
+    pub fn add(&mut self, schema: &Schema, mut t: usize, fields: &[usize]) {
+        let Some((&first, rest)) = fields.split_first() else {
+            *self = Need::All;
+            return;
+        };
+        let n = schema.types[t].fields.len();
+        let fs = match self {
+            Need::All => return,
+            Need::Fields(fs) => fs,
+        };
+        fs.resize(n, None);
+        let Some(slot) = fs.get_mut(first) else {
+            return;
+        };
+        let mut ty = &schema.types[t].fields[first].ty;
+        while let Ty::Array(e, _) = ty {
+            ty = e;
+        }
+        match ty {
+            Ty::Struct(i) if !rest.is_empty() => {
+                t = *i;
+                slot.get_or_insert_with(|| Need::Fields(Vec::new()))
+                    .add(schema, t, rest);
+            }
+            _ => *slot = Some(Need::All),
+        }
+    }
+}
+
+/// One decoded message: the root value and the values it indexes.
+#[derive(Debug, Clone)]
+pub struct Decoded<'a> {
+    pub root: Val<'a>,
+    pub vals: Vec<Val<'a>>,
+}
+
+impl<'a> Decoded<'a> {
+    /// Field `i` of struct value `v`.
+    pub fn field(&self, v: Val<'a>, i: usize) -> Option<Val<'a>> {
+        match v {
+            Val::Msg { start, .. } => self.vals.get(start + i).copied(),
+            _ => None,
+        }
+    }
+    /// The elements of a non-primitive array value (empty for anything else).
+    pub fn elems(&self, v: Val<'a>) -> &[Val<'a>] {
+        match v {
+            Val::Arr { start, len } => &self.vals[start..start + len],
+            _ => &[],
+        }
+    }
+    /// Element `i` of an array value (primitive arrays decoded on access).
+    pub fn index(&self, v: Val<'a>, i: usize) -> Option<Val<'a>> {
+        match v {
+            Val::Arr { start, len } if i < len => self.vals.get(start + i).copied(),
+            Val::Prims(p, be, b) => {
+                let n = p.size();
+                let s = b.get(i.checked_mul(n)?..i.checked_add(1)?.checked_mul(n)?)?;
+                Some(prim_value(p, be, s))
+            }
+            _ => None,
+        }
+    }
 }
 
 impl<'a> Val<'a> {
@@ -41,27 +132,16 @@ impl<'a> Val<'a> {
             _ => None,
         }
     }
-    /// Element `i` of an array (primitive arrays decoded on access).
-    pub fn index(&self, i: usize) -> Option<Val<'a>> {
+    /// Elements of an array value.
+    pub fn len(&self) -> usize {
         match self {
-            Val::Arr(v) => v.get(i).cloned(),
-            Val::Prims(p, be, b) => {
-                let n = p.size();
-                let s = b.get(i.checked_mul(n)?..i.checked_add(1)?.checked_mul(n)?)?;
-                Some(prim_value(*p, *be, s))
-            }
-            _ => None,
+            Val::Arr { len, .. } => *len,
+            Val::Prims(p, _, b) => b.len() / p.size(),
+            _ => 0,
         }
     }
     pub fn is_empty(&self) -> bool {
         self.len() == 0
-    }
-    pub fn len(&self) -> usize {
-        match self {
-            Val::Arr(v) => v.len(),
-            Val::Prims(p, _, b) => b.len() / p.size(),
-            _ => 0,
-        }
     }
     /// The raw bytes of a `uint8`/`int8` array (UUIDs).
     pub fn bytes(&self) -> Option<&'a [u8]> {
@@ -98,8 +178,14 @@ fn prim_value(p: Prim, be: bool, s: &[u8]) -> Val<'static> {
     }
 }
 
-/// Decodes one message of `schema` from `data`.
-pub fn decode<'a>(schema: &Schema, data: &'a [u8]) -> Result<Val<'a>, String> {
+/// Decodes the fields `need` reads of one message of `schema` from `data`; `capacity`: a
+/// guess of the number of values (the previous message's), to allocate once.
+pub fn decode<'a>(
+    schema: &Schema,
+    data: &'a [u8],
+    need: &Need,
+    capacity: usize,
+) -> Result<Decoded<'a>, String> {
     let mut r = match schema.wire {
         Wire::Ros1 => Reader {
             b: data,
@@ -108,6 +194,7 @@ pub fn decode<'a>(schema: &Schema, data: &'a [u8]) -> Result<Val<'a>, String> {
             be: false,
             max_align: 0,
             cdr: false,
+            vals: Vec::with_capacity(capacity),
         },
         Wire::Cdr => {
             let h = data.get(..4).ok_or_else(|| {
@@ -136,10 +223,12 @@ pub fn decode<'a>(schema: &Schema, data: &'a [u8]) -> Result<Val<'a>, String> {
                 be,
                 max_align,
                 cdr: true,
+                vals: Vec::with_capacity(capacity),
             }
         }
     };
-    r.value(schema, &Ty::Struct(schema.root), 0)
+    let root = r.value(schema, &Ty::Struct(schema.root), 0, need)?;
+    Ok(Decoded { root, vals: r.vals })
 }
 
 struct Reader<'a> {
@@ -150,6 +239,7 @@ struct Reader<'a> {
     /// 0: no alignment (ROS 1).
     max_align: usize,
     cdr: bool,
+    vals: Vec<Val<'a>>,
 }
 
 impl<'a> Reader<'a> {
@@ -205,7 +295,8 @@ impl<'a> Reader<'a> {
         Ok(n)
     }
 
-    fn value(&mut self, s: &Schema, ty: &Ty, depth: usize) -> Result<Val<'a>, String> {
+    /// Decodes a value of `ty`; `need` says which parts of a struct to decode.
+    fn value(&mut self, s: &Schema, ty: &Ty, depth: usize, need: &Need) -> Result<Val<'a>, String> {
         if depth > MAX_DEPTH {
             return Err(format!("nesting deeper than {MAX_DEPTH}"));
         }
@@ -216,37 +307,13 @@ impl<'a> Reader<'a> {
                 Ok(prim_value(*p, self.be, b))
             }
             Ty::Str => {
-                let n = self.count(1, "string")?;
-                let raw = self.take(n)?;
-                // CDR strings end in NUL and count it (an empty one may be written as length
-                // 0, as Fast-CDR and Foxglove's reader accept); ROS 1 strings have no NUL.
-                let raw = if self.cdr && n > 0 {
-                    raw.strip_suffix(&[0])
-                        .ok_or_else(|| format!("string of {n} bytes without its terminating NUL"))?
-                } else {
-                    raw
-                };
+                let raw = self.string()?;
                 std::str::from_utf8(raw)
                     .map(Val::S)
                     .map_err(|e| format!("string is not UTF-8: {e}"))
             }
             Ty::Array(e, fixed) => {
-                // Elements of no size still count one byte each against what is left, so that
-                // a schema cannot make a message expand into billions of empty values.
-                let min = s.min_size(e).max(1);
-                let n = match fixed {
-                    Some(n) => {
-                        if n.saturating_mul(min) > self.left() {
-                            return Err(format!(
-                                "array of {n} elements needs {} bytes, {} are left",
-                                n.saturating_mul(min),
-                                self.left()
-                            ));
-                        }
-                        *n
-                    }
-                    None => self.count(min, "sequence")?,
-                };
+                let n = self.array_len(s, e, *fixed)?;
                 if let Ty::P(p) = **e {
                     if n > 0 {
                         self.align(p.size());
@@ -254,24 +321,103 @@ impl<'a> Reader<'a> {
                     let b = self.take(n * p.size())?;
                     return Ok(Val::Prims(p, self.be, b));
                 }
-                let mut v = Vec::with_capacity(n);
-                for _ in 0..n {
-                    v.push(self.value(s, e, depth + 1)?);
+                let start = self.vals.len();
+                self.vals.resize(start + n, Val::Skip);
+                for k in 0..n {
+                    let v = self.value(s, e, depth + 1, need)?;
+                    self.vals[start + k] = v;
                 }
-                Ok(Val::Arr(v))
+                Ok(Val::Arr { start, len: n })
             }
             Ty::Struct(i) => {
                 let t = &s.types[*i];
-                let mut v = Vec::with_capacity(t.fields.len());
-                for f in &t.fields {
-                    v.push(
-                        self.value(s, &f.ty, depth + 1)
-                            .map_err(|e| at(&f.name, e))?,
-                    );
+                let start = self.vals.len();
+                self.vals.resize(start + t.fields.len(), Val::Skip);
+                for (k, f) in t.fields.iter().enumerate() {
+                    let sub = match need {
+                        Need::All => Some(&Need::All),
+                        Need::Fields(fs) => fs.get(k).and_then(|x| x.as_ref()),
+                    };
+                    let v = match sub {
+                        Some(n) => self.value(s, &f.ty, depth + 1, n),
+                        None => self.skip(s, &f.ty, depth + 1).map(|()| Val::Skip),
+                    }
+                    .map_err(|e| at(&f.name, e))?;
+                    self.vals[start + k] = v;
                 }
-                Ok(Val::Msg(*i, v))
+                Ok(Val::Msg { ty: *i, start })
             }
         }
+    }
+
+    /// A string's bytes without CDR's terminating NUL.
+    fn string(&mut self) -> Result<&'a [u8], String> {
+        let n = self.count(1, "string")?;
+        let raw = self.take(n)?;
+        // CDR strings end in NUL and count it (an empty one may be written as length 0, as
+        // Fast-CDR and Foxglove's reader accept); ROS 1 strings have no NUL.
+        if self.cdr && n > 0 {
+            raw.strip_suffix(&[0])
+                .ok_or_else(|| format!("string of {n} bytes without its terminating NUL"))
+        } else {
+            Ok(raw)
+        }
+    }
+
+    /// The number of elements of an array of `e`, checked against the bytes left.
+    fn array_len(&mut self, s: &Schema, e: &Ty, fixed: Option<usize>) -> Result<usize, String> {
+        // Elements of no size still count one byte each against what is left, so that a
+        // schema cannot make a message expand into billions of empty values.
+        let min = s.min_size(e).max(1);
+        match fixed {
+            Some(n) => {
+                if n.saturating_mul(min) > self.left() {
+                    return Err(format!(
+                        "array of {n} elements needs {} bytes, {} are left",
+                        n.saturating_mul(min),
+                        self.left()
+                    ));
+                }
+                Ok(n)
+            }
+            None => self.count(min, "sequence"),
+        }
+    }
+
+    /// Moves past a value of `ty` with the same checks as [`Reader::value`] but nothing kept
+    /// (strings are not checked for UTF-8: nobody reads them).
+    fn skip(&mut self, s: &Schema, ty: &Ty, depth: usize) -> Result<(), String> {
+        if depth > MAX_DEPTH {
+            return Err(format!("nesting deeper than {MAX_DEPTH}"));
+        }
+        match ty {
+            Ty::P(p) => {
+                self.align(p.size());
+                self.take(p.size())?;
+            }
+            Ty::Str => {
+                self.string()?;
+            }
+            Ty::Array(e, fixed) => {
+                let n = self.array_len(s, e, *fixed)?;
+                if let Ty::P(p) = **e {
+                    if n > 0 {
+                        self.align(p.size());
+                    }
+                    self.take(n * p.size())?;
+                } else {
+                    for _ in 0..n {
+                        self.skip(s, e, depth + 1)?;
+                    }
+                }
+            }
+            Ty::Struct(i) => {
+                for f in &s.types[*i].fields {
+                    self.skip(s, &f.ty, depth + 1).map_err(|e| at(&f.name, e))?;
+                }
+            }
+        }
+        Ok(())
     }
 }
 
@@ -284,13 +430,23 @@ fn at(name: &str, e: String) -> String {
     }
 }
 
-/// Decodes one message and names the failing field: `field `a.b`: why`.
-pub fn decode_named<'a>(schema: &Schema, data: &'a [u8]) -> Result<Val<'a>, String> {
-    decode(schema, data).map_err(|e| match e.strip_prefix('@') {
+/// Decodes what `need` reads of one message and names the failing field: `field `a.b`: why`.
+pub fn decode_need<'a>(
+    schema: &Schema,
+    data: &'a [u8],
+    need: &Need,
+    capacity: usize,
+) -> Result<Decoded<'a>, String> {
+    decode(schema, data, need, capacity).map_err(|e| match e.strip_prefix('@') {
         Some(rest) => match rest.split_once(": ") {
             Some((path, why)) => format!("field `{path}`: {why}"),
             None => rest.to_string(),
         },
         None => e,
     })
+}
+
+/// Decodes the whole of one message, naming the failing field (see [`decode_need`]).
+pub fn decode_named<'a>(schema: &Schema, data: &'a [u8]) -> Result<Decoded<'a>, String> {
+    decode_need(schema, data, &Need::All, 0)
 }
