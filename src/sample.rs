@@ -173,6 +173,7 @@ pub fn subset_schema() -> SchemaRef {
         f("a_foll", DataType::Float64, false),
         f("v_foll_next", DataType::Float64, false),
         f("gap_next", DataType::Float64, false),
+        f("dt_s", DataType::Float64, false),
         f("js", DataType::Float64, false),
         f("w2", DataType::Float64, false),
         f("threshold", DataType::Float64, true),
@@ -183,6 +184,8 @@ pub fn subset_schema() -> SchemaRef {
 /// and the threshold the row was chosen against.
 #[derive(Debug, Default)]
 pub struct SubsetRows {
+    /// The sampling period, s: the next sample is one period later (column `dt_s`).
+    dt_s: f64,
     pair_id: Vec<String>,
     frame: Vec<i64>,
     cols: [Vec<f64>; 10],
@@ -190,6 +193,14 @@ pub struct SubsetRows {
 }
 
 impl SubsetRows {
+    /// No rows yet, of a scan sampled every `dt_s` seconds.
+    pub fn new(dt_s: f64) -> Self {
+        SubsetRows {
+            dt_s,
+            ..Default::default()
+        }
+    }
+
     /// Appends sample `i` (which must have a next sample) of `pair`.
     pub fn push(&mut self, pair: &Pair, i: usize, js: f64, w2: f64, threshold: Option<f64>) {
         let s = &pair.samples;
@@ -223,12 +234,17 @@ impl SubsetRows {
 
     /// Takes the rows as a record batch of [`subset_schema`].
     pub fn take_batch(&mut self) -> RecordBatch {
-        let t = std::mem::take(self);
+        let t = std::mem::replace(self, SubsetRows::new(self.dt_s));
+        let n = t.frame.len();
         let mut cols: Vec<ArrayRef> = vec![
             Arc::new(StringArray::from(t.pair_id)),
             Arc::new(Int64Array::from(t.frame)),
         ];
-        for c in t.cols {
+        for (k, c) in t.cols.into_iter().enumerate() {
+            if k == 8 {
+                // After gap_next: the period.
+                cols.push(Arc::new(Float64Array::from(vec![t.dt_s; n])));
+            }
             cols.push(Arc::new(Float64Array::from(c)));
         }
         cols.push(Arc::new(Float64Array::from(t.threshold)));

@@ -157,3 +157,31 @@ fn bad_pair_tables() {
     assert!(err.contains("needs `v_follower`"), "{err}");
     assert_eq!(listing(out_dir.path()), Vec::<String>::new());
 }
+
+/// A ground-truth sidecar that is there but unreadable fails the scan naming it (it used to be
+/// dropped, and the scan ran on without labels), and leaves no output.
+#[test]
+fn corrupt_ground_truth_sidecar() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = synth_dir(tmp.path(), 0.5, 4);
+    let model = tmp.path().join("model.json");
+    common::fit_small_model(&data, &model, 2);
+    let gt = data.join("01_groundtruth.parquet");
+    let bytes = std::fs::read(&gt).unwrap();
+    std::fs::write(&gt, &bytes[..bytes.len() / 2]).unwrap();
+    let out = tmp.path().join("scan");
+    let o = cf_scan(&[
+        "scan",
+        data.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("01_groundtruth.parquet"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(!out.exists(), "output left behind");
+}

@@ -82,11 +82,15 @@ fn subset(dir: &Path, stem: &str) -> Vec<SubsetRow> {
                 "a_foll",
                 "v_foll_next",
                 "gap_next",
+                "dt_s",
                 "js",
                 "w2",
                 "threshold"
             ]
         );
+        // The scan's period (the default 5 Hz) on every row, for calibrate's time step.
+        let dt = col_f64(&b, "dt_s");
+        assert!(dt.iter().all(|x| x == Some(0.2)));
         let th = col_f64(&b, "threshold");
         for i in 0..b.num_rows() {
             out.push(SubsetRow {

@@ -20,17 +20,19 @@ pub struct Args {
     nuts: super::flags::NutsArgs,
     #[command(flatten)]
     seed: super::flags::SeedArg,
-    /// Time step between a row and its next speed, s.
-    #[arg(long, default_value_t = 0.2)]
-    dt: f64,
+    /// Time step between a row and its next speed, s: read from the subset (column `dt_s`);
+    /// needed only for a subset without it, and refused when it disagrees.
+    #[arg(long)]
+    dt: Option<f64>,
 }
 
 pub fn run(a: Args, _quiet: bool) -> Result<()> {
-    if a.dt.is_nan() || a.dt <= 0.0 {
+    if a.dt.is_some_and(|d| !(d.is_finite() && d > 0.0)) {
         return Err(Error::Usage("--dt must be positive".into()));
     }
-    let (prior, o) = a.nuts.options(0.9, a.seed.seed, a.dt)?;
     let subset = read_subset(&a.subset, a.pair.as_deref())?;
+    let dt = subset.time_step(&a.subset, a.dt)?;
+    let (prior, o) = a.nuts.options(0.9, a.seed.seed, dt)?;
     let rows = subset.rows;
     let cal = calibrate(&rows, &prior, &o)?;
     for (q, d) in cal.diagnostics.iter().enumerate() {

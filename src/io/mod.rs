@@ -3,11 +3,13 @@
 
 mod atomic;
 pub(crate) mod blueprint;
+pub(crate) mod columns;
 mod parquet;
 pub(crate) mod rrd;
 mod staging;
 
 pub use atomic::AtomicFile;
+pub use columns::Columns;
 pub use parquet::{BatchWriter, open_parquet, read_batches, read_row_group};
 pub use staging::{NOT_EMPTY, Staging};
 

@@ -6,9 +6,7 @@
 
 use std::sync::Arc;
 
-use arrow::array::{
-    Array, ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray, StringBuilder,
-};
+use arrow::array::{Array, ArrayRef, Float64Array, Int64Array, RecordBatch, StringBuilder};
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
 
 /// One car-following pair: a follower behind one leader over a contiguous stretch of time.
@@ -184,31 +182,17 @@ pub fn batches_to_pairs(
     what: &std::path::Path,
 ) -> crate::Result<Vec<Pair>> {
     let mut pairs: Vec<Pair> = Vec::new();
+    // Ids of the pairs before the current one: a pair whose rows are not adjacent is an error,
+    // not two pairs of one id.
+    let mut done: std::collections::HashSet<String> = Default::default();
     for batch in batches {
-        let col = |name: &str| -> crate::Result<&ArrayRef> {
-            batch.column_by_name(name).ok_or_else(|| {
-                crate::Error::input(what, format!("frame table has no column `{name}`"))
-            })
-        };
-        let utf8 = |name: &str| -> crate::Result<&StringArray> {
-            col(name)?
-                .as_any()
-                .downcast_ref::<StringArray>()
-                .ok_or_else(|| crate::Error::input(what, format!("column `{name}` is not utf8")))
-        };
-        let i64s = |name: &str| -> crate::Result<&Int64Array> {
-            col(name)?
-                .as_any()
-                .downcast_ref::<Int64Array>()
-                .ok_or_else(|| crate::Error::input(what, format!("column `{name}` is not int64")))
-        };
-        let f64s = |name: &str| -> crate::Result<&Float64Array> {
-            col(name)?
-                .as_any()
-                .downcast_ref::<Float64Array>()
-                .ok_or_else(|| crate::Error::input(what, format!("column `{name}` is not float64")))
-        };
+        let c = crate::io::Columns::new(batch, what, "frame table");
+        let utf8 = |name: &str| c.utf8(name);
+        let i64s = |name: &str| c.i64(name);
+        let f64s = |name: &str| c.f64(name);
         let (pid, src, rec) = (utf8("pair_id")?, utf8("source")?, utf8("recording")?);
+        let (pid, src, rec) = (&pid, &src, &rec);
+
         let (fid, lid, frame, lane) = (
             i64s("follower_id")?,
             i64s("leader_id")?,
@@ -225,6 +209,19 @@ pub fn batches_to_pairs(
         let opt_i = |a: &Int64Array, i: usize| a.is_valid(i).then(|| a.value(i));
         let opt_f = |a: &Float64Array, i: usize| a.is_valid(i).then(|| a.value(i));
         for i in 0..batch.num_rows() {
+            for (n, null) in [
+                ("pair_id", pid.is_null(i)),
+                ("source", src.is_null(i)),
+                ("recording", rec.is_null(i)),
+                ("frame", frame.is_null(i)),
+            ] {
+                if null {
+                    return Err(crate::Error::input(
+                        what,
+                        format!("column `{n}` has a null at row {i}"),
+                    ));
+                }
+            }
             for (k, n) in names.iter().enumerate() {
                 let nullable = matches!(*n, "a_lead" | "len_foll" | "len_lead");
                 if !nullable && fc[k].is_null(i) {
@@ -236,14 +233,26 @@ pub fn batches_to_pairs(
             }
             let id = pid.value(i);
             if pairs.last().is_none_or(|p| p.pair_id != id) {
+                if let Some(p) = pairs.last() {
+                    done.insert(p.pair_id.clone());
+                }
+                if done.contains(id) {
+                    return Err(crate::Error::input(
+                        what,
+                        format!(
+                            "the rows of pair `{id}` are not adjacent (row {i} of a batch); \
+                             sort the table by pair_id and frame"
+                        ),
+                    ));
+                }
                 pairs.push(Pair {
                     pair_id: id.to_string(),
                     source: src.value(i).to_string(),
                     recording: rec.value(i).to_string(),
-                    follower_id: opt_i(fid, i),
-                    leader_id: opt_i(lid, i),
-                    len_foll: opt_f(fc[7], i),
-                    len_lead: opt_f(fc[8], i),
+                    follower_id: opt_i(&fid, i),
+                    leader_id: opt_i(&lid, i),
+                    len_foll: opt_f(&fc[7], i),
+                    len_lead: opt_f(&fc[8], i),
                     samples: Samples::default(),
                 });
             }
@@ -253,10 +262,10 @@ pub fn batches_to_pairs(
             s.v_foll.push(fc[1].value(i));
             s.a_foll.push(fc[2].value(i));
             s.v_lead.push(fc[3].value(i));
-            s.a_lead.push(opt_f(fc[4], i));
+            s.a_lead.push(opt_f(&fc[4], i));
             s.dv.push(fc[5].value(i));
             s.gap.push(fc[6].value(i));
-            s.lane.push(opt_i(lane, i));
+            s.lane.push(opt_i(&lane, i));
         }
     }
     Ok(pairs)

@@ -4,7 +4,7 @@
 //! licence beside it), so images look the same on machines without system fonts.
 
 use std::path::Path;
-use std::sync::Once;
+use std::sync::OnceLock;
 
 use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::prelude::*;
@@ -13,14 +13,17 @@ use crate::histogram::{Bins, Histogram, Scale};
 use crate::{Error, Result};
 
 static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
-static REGISTER: Once = Once::new();
+static REGISTER: OnceLock<std::result::Result<(), String>> = OnceLock::new();
 
-fn register_font() {
-    REGISTER.call_once(|| {
-        // The font is compiled in; registering it cannot fail unless the file is not a font,
-        // which the histogram test would show at once.
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
-    });
+/// Registers the compiled-in font once; its failure (the file is not a font) is every
+/// figure's error.
+fn register_font() -> std::result::Result<(), String> {
+    REGISTER
+        .get_or_init(|| {
+            plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
+                .map_err(|_| "the compiled-in font DejaVuSans.ttf does not load".to_string())
+        })
+        .clone()
 }
 
 /// A vertical line on a histogram, e.g. a sampling threshold.
@@ -52,7 +55,7 @@ const H: u32 = 720;
 
 /// Draws `plot` into a PNG at `path` (written under a temporary name, then renamed).
 pub fn write_histogram_png(path: &Path, plot: &HistogramPlot) -> Result<()> {
-    register_font();
+    register_font().map_err(|e| Error::output(path, e))?;
     // plotters writes the file itself: point it at a temporary name. The encoder picks the
     // format from the extension, so the temporary name keeps `.png`.
     let tmp = path.with_file_name(format!(

@@ -5,11 +5,11 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use arrow::array::{Array, Int64Array, StringArray};
+use arrow::array::Array;
 
+use crate::Result;
 use crate::io::read_batches;
 use crate::pairs::Pair;
-use crate::{Error, Result};
 
 /// Driver-model mode of one vehicle at one frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -38,19 +38,8 @@ impl GroundTruth {
     pub fn read(path: &Path) -> Result<GroundTruth> {
         let mut modes = HashMap::new();
         for b in read_batches(path)? {
-            let col = |n: &str| {
-                b.column_by_name(n)
-                    .ok_or_else(|| Error::input(path, format!("no column `{n}`")))
-            };
-            let id = col("id")?.as_any().downcast_ref::<Int64Array>();
-            let frame = col("frame")?.as_any().downcast_ref::<Int64Array>();
-            let mode = col("mode")?.as_any().downcast_ref::<StringArray>();
-            let (Some(id), Some(frame), Some(mode)) = (id, frame, mode) else {
-                return Err(Error::input(
-                    path,
-                    "columns id, frame, mode of the wrong type",
-                ));
-            };
+            let c = crate::io::Columns::new(&b, path, "ground truth");
+            let (id, frame, mode) = (c.i64("id")?, c.i64("frame")?, c.utf8("mode")?);
             for i in 0..b.num_rows() {
                 if id.is_null(i) || frame.is_null(i) || mode.is_null(i) {
                     continue;

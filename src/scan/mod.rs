@@ -408,7 +408,8 @@ pub fn finish(
     lap("statistics", t);
     let t = Instant::now();
     write_frames(dir, part)?;
-    let (subset_rows, review) = write_subsets_and_review(dir, part, &f, opts, progress)?;
+    let (subset_rows, review) =
+        write_subsets_and_review(dir, part, &f, run.model.dt_s, opts, progress)?;
     write_histograms(dir, &part.hist, &f, scored.len(), opts)?;
     lap("write", t);
     let summary = summary::summary_json(part, &f, &subset_rows, run, opts);

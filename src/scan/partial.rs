@@ -150,13 +150,15 @@ pub fn summarise(
             let res = score_pairs(scorer, &pairs, &spec, model.dt_s, which, false, progress);
             for (p, s) in pairs.iter().zip(res) {
                 hist.add_many(&p.source, &p.recording, &[&s.js, &s.w2]);
-                let gt = gt_cache
-                    .entry(p.source.clone())
-                    .or_insert_with(|| {
-                        groundtruth::sidecar(Path::new(&p.source))
-                            .and_then(|f| GroundTruth::read(&f).ok())
-                    })
-                    .as_ref();
+                if !gt_cache.contains_key(&p.source) {
+                    // A sidecar that is there but unreadable is an error naming it, not a scan
+                    // silently without labels.
+                    let gt = groundtruth::sidecar(Path::new(&p.source))
+                        .map(|f| GroundTruth::read(&f))
+                        .transpose()?;
+                    gt_cache.insert(p.source.clone(), gt);
+                }
+                let gt = gt_cache[&p.source].as_ref();
                 if let Some(gt) = gt {
                     for (k, &i) in s.sample.iter().enumerate() {
                         let (js, w2) = match gt.future_mode(p, i, spec.future) {

@@ -85,11 +85,12 @@ pub fn write_scores(dir: &Path, part: &Partial, model: &GmrModel) -> Result<()> 
 }
 
 /// The subsets (`subsets/*.parquet`) and the review recording; returns the rows of every
-/// subset. `summary_md` goes into the recording.
+/// subset. `dt_s`: the scan's sampling period, s.
 pub fn write_subsets_and_review(
     dir: &Path,
     part: &Partial,
     f: &Findings,
+    dt_s: f64,
     opts: &ScanOptions,
     progress: &dyn Progress,
 ) -> Result<(Vec<usize>, ReviewWriter)> {
@@ -101,7 +102,7 @@ pub fn write_subsets_and_review(
                 dir.join("subsets").join(format!("{}.parquet", sp.stem())),
                 subset_schema(),
             )?,
-            SubsetRows::default(),
+            SubsetRows::new(dt_s),
         ));
     }
     let mut review = ReviewWriter::create(&dir.join("review.rrd"))?;

@@ -42,7 +42,7 @@ pub fn calibrate_test_pairs(
     progress: &dyn Progress,
 ) -> Result<Calibrated> {
     std::fs::create_dir_all(dir.join("subsets")).map_err(|e| Error::io(dir.join("subsets"), e))?;
-    let mut subset_rows: Vec<SubsetRows> = (0..3).map(|_| SubsetRows::default()).collect();
+    let mut subset_rows: Vec<SubsetRows> = (0..3).map(|_| SubsetRows::new(dt)).collect();
     let mut policies: Vec<[Policy; 3]> = Vec::new();
     let mut cal_summary = Vec::new();
     let mut warnings = Vec::new();

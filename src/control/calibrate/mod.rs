@@ -511,47 +511,105 @@ pub struct Sampling {
 pub struct Subset {
     pub rows: Vec<Row>,
     pub sampling: Option<Sampling>,
+    /// The time from a row to its next speed, s (column `dt_s`); `None` for a subset without
+    /// the column (written by other tools, or before cf-scan recorded it).
+    pub dt_s: Option<f64>,
+}
+
+impl Subset {
+    /// The time step to calibrate with: the subset's own, which `given` (`--dt`, s) must equal
+    /// when both are there; `given` for a subset that does not record it.
+    pub fn time_step(&self, path: &std::path::Path, given: Option<f64>) -> Result<f64> {
+        match (self.dt_s, given) {
+            (Some(d), Some(g)) if (d - g).abs() > 1e-9 * d.abs().max(1.0) => Err(Error::input(
+                path,
+                format!(
+                    "the subset's rows are {d} s apart (column dt_s), --dt says {g} s: drop --dt \
+                     or give the subset's"
+                ),
+            )),
+            (Some(d), _) => Ok(d),
+            (None, Some(g)) => Ok(g),
+            (None, None) => Err(Error::input(
+                path,
+                "no dt_s column (the time from a row to v_foll_next): give it with --dt SECONDS",
+            )),
+        }
+    }
 }
 
 /// Reads calibration rows from a subset dataset (`schemas/subsets.md`): `v_foll`, `dv`, `gap`,
 /// `v_foll_next`, optionally only the rows of `pair`; `js`, `w2` and `threshold`, when present,
 /// give [`Sampling`].
 pub fn read_subset(path: &std::path::Path, pair: Option<&str>) -> Result<Subset> {
-    use arrow::array::{Array, Float64Array, StringArray};
+    use arrow::array::{Array, Float64Array};
     let mut rows = Vec::new();
     // Per group (threshold bits): (threshold, min js, max js, min w2, max w2).
     let mut groups: std::collections::BTreeMap<u64, [f64; 5]> = Default::default();
+    // Rows of the batches before this one, so that errors give the row in the file.
+    let mut before = 0;
+    let mut dt_s = None;
     for b in crate::io::read_batches(path)? {
-        let f = |n: &str| -> Result<&Float64Array> {
-            b.column_by_name(n)
-                .and_then(|c| c.as_any().downcast_ref::<Float64Array>())
-                .ok_or_else(|| Error::input(path, format!("no float64 column `{n}` (a subset dataset has v_foll, dv, gap, v_foll_next)")))
-        };
-        let (v, dv, gap, vn) = (f("v_foll")?, f("dv")?, f("gap")?, f("v_foll_next")?);
-        let opt = |n: &str| {
-            b.column_by_name(n)
-                .and_then(|c| c.as_any().downcast_ref::<Float64Array>())
-        };
-        let (js, w2, th) = (opt("js"), opt("w2"), opt("threshold"));
-        let ids = b
-            .column_by_name("pair_id")
-            .and_then(|c| c.as_any().downcast_ref::<StringArray>());
+        let c = crate::io::Columns::new(&b, path, "subset");
+        let (v, dv, gap, vn) = (
+            c.f64("v_foll")?,
+            c.f64("dv")?,
+            c.f64("gap")?,
+            c.f64("v_foll_next")?,
+        );
+        let (js, w2, th) = (c.f64_opt("js")?, c.f64_opt("w2")?, c.f64_opt("threshold")?);
+        let (js, w2, th) = (js.as_ref(), w2.as_ref(), th.as_ref());
+        let ids = c.utf8_opt("pair_id")?;
+        let ids = ids.as_ref();
+        if let Some(d) = c.f64_opt("dt_s")? {
+            for (i, x) in d.iter().enumerate() {
+                let ok = x.filter(|x| x.is_finite() && *x > 0.0);
+                match (ok, dt_s) {
+                    (None, _) => {
+                        return Err(Error::input(
+                            path,
+                            format!(
+                                "row {}: dt_s is null, non-finite or not positive",
+                                before + i
+                            ),
+                        ));
+                    }
+                    (Some(x), Some(d0)) if x != d0 => {
+                        return Err(Error::input(
+                            path,
+                            format!(
+                                "row {}: dt_s {x} s differs from the rows before ({d0} s); a \
+                                 subset has one time step",
+                                before + i
+                            ),
+                        ));
+                    }
+                    (Some(x), _) => dt_s = Some(x),
+                }
+            }
+        }
         for i in 0..b.num_rows() {
             if let Some(p) = pair
                 && ids.is_none_or(|ids| ids.value(i) != p)
             {
                 continue;
             }
+            // A null reads as NaN, refused with the non-finite values.
+            let at = |c: &Float64Array| if c.is_valid(i) { c.value(i) } else { f64::NAN };
             let r = Row {
-                v: v.value(i),
-                dv: dv.value(i),
-                gap: gap.value(i),
-                v_next: vn.value(i),
+                v: at(&v),
+                dv: at(&dv),
+                gap: at(&gap),
+                v_next: at(&vn),
             };
             if [r.v, r.dv, r.gap, r.v_next].iter().any(|x| !x.is_finite()) || r.gap <= 0.0 {
                 return Err(Error::input(
                     path,
-                    format!("row {i}: non-finite value or non-positive gap"),
+                    format!(
+                        "row {}: a null or non-finite v_foll, dv, gap or v_foll_next, or a \
+                         non-positive gap",
+                        before + i
+                    ),
                 ));
             }
             rows.push(r);
@@ -573,6 +631,7 @@ pub fn read_subset(path: &std::path::Path, pair: Option<&str>) -> Result<Subset>
                 g[4] = g[4].max(w);
             }
         }
+        before += b.num_rows();
     }
     if rows.is_empty() {
         return Err(Error::input(
@@ -602,7 +661,11 @@ pub fn read_subset(path: &std::path::Path, pair: Option<&str>) -> Result<Subset>
             groups: th.len(),
         }
     });
-    Ok(Subset { rows, sampling })
+    Ok(Subset {
+        rows,
+        sampling,
+        dt_s,
+    })
 }
 
 impl Calibration {

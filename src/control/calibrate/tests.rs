@@ -63,3 +63,67 @@ fn gradient_of_the_log_density() {
         );
     }
 }
+
+/// The time step comes from the subset's `dt_s`; a `--dt` that disagrees is refused, one that
+/// agrees is accepted, and a subset without the column needs `--dt`; nulls and varying steps
+/// are errors naming the row.
+#[test]
+fn time_step_from_the_subset() {
+    use arrow::array::{ArrayRef, Float64Array, RecordBatch};
+    use std::sync::Arc;
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, dt: Option<Vec<Option<f64>>>, v: Vec<Option<f64>>| {
+        let n = v.len();
+        let f = |x: Vec<Option<f64>>| Arc::new(Float64Array::from(x)) as ArrayRef;
+        let mut cols = vec![
+            ("v_foll", f(v)),
+            ("dv", f(vec![Some(0.5); n])),
+            ("gap", f(vec![Some(20.0); n])),
+            ("v_foll_next", f(vec![Some(10.1); n])),
+        ];
+        if let Some(d) = dt {
+            cols.push(("dt_s", f(d)));
+        }
+        let b = RecordBatch::try_from_iter(cols).unwrap();
+        let p = dir.path().join(name);
+        let mut w = crate::io::BatchWriter::create(&p, b.schema()).unwrap();
+        w.write(&b).unwrap();
+        w.finish().unwrap();
+        p
+    };
+    let p = write("a.parquet", Some(vec![Some(0.1); 3]), vec![Some(10.0); 3]);
+    let s = read_subset(&p, None).unwrap();
+    assert_eq!(s.dt_s, Some(0.1));
+    assert_eq!(s.time_step(&p, None).unwrap(), 0.1);
+    assert_eq!(s.time_step(&p, Some(0.1)).unwrap(), 0.1);
+    let e = s.time_step(&p, Some(0.2)).unwrap_err().to_string();
+    assert!(
+        e.contains("a.parquet") && e.contains("0.1 s") && e.contains("0.2"),
+        "{e}"
+    );
+
+    let p = write("b.parquet", None, vec![Some(10.0); 3]);
+    let s = read_subset(&p, None).unwrap();
+    assert_eq!(s.time_step(&p, Some(0.04)).unwrap(), 0.04);
+    assert!(
+        s.time_step(&p, None)
+            .unwrap_err()
+            .to_string()
+            .contains("--dt")
+    );
+
+    let p = write(
+        "c.parquet",
+        Some(vec![Some(0.1), Some(0.2)]),
+        vec![Some(10.0); 2],
+    );
+    let e = read_subset(&p, None).unwrap_err().to_string();
+    assert!(e.contains("row 1") && e.contains("one time step"), "{e}");
+    let p = write(
+        "d.parquet",
+        Some(vec![Some(0.1); 2]),
+        vec![Some(10.0), None],
+    );
+    let e = read_subset(&p, None).unwrap_err().to_string();
+    assert!(e.contains("row 1") && e.contains("null"), "{e}");
+}

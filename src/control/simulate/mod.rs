@@ -438,6 +438,7 @@ impl Stretch {
 
 /// Everything one run needs.
 struct RunCtx<'a> {
+    pair: &'a str,
     st: &'a Stretch,
     h: usize,
     dt: f64,
@@ -456,7 +457,7 @@ impl RunCtx<'_> {
         intensity_always: bool,
         sc: &mut Scratch,
         x: &mut Vec<f64>,
-    ) -> (Metrics, Trace) {
+    ) -> Result<(Metrics, Trace)> {
         let st = self.st;
         let (n, h, dt) = (st.v_h.len(), self.h, self.dt);
         let mut tr = Trace {
@@ -495,7 +496,16 @@ impl RunCtx<'_> {
                     Score::Js => s.js,
                     Score::W2 => s.w2,
                 };
-                if val.is_finite() { val } else { 0.0 }
+                if !val.is_finite() {
+                    // The inputs are finite (checked before the runs), so this is the model's
+                    // failure: an error, not a step quietly given to one policy.
+                    return Err(Error::Data(format!(
+                        "pair `{}`: the online intensity of step {i} (run {run}, {strategy:?}) is \
+                         {val}, not a number the switch can compare",
+                        self.pair
+                    )));
+                }
+                val
             } else {
                 f64::NAN
             };
@@ -530,7 +540,7 @@ impl RunCtx<'_> {
         tr.a.push(f64::NAN);
         tr.intensity.push(f64::NAN);
         tr.psi.push(f64::NAN);
-        (self.metrics(&tr), tr)
+        Ok((self.metrics(&tr), tr))
     }
 
     fn metrics(&self, tr: &Trace) -> Metrics {
@@ -636,6 +646,7 @@ pub fn simulate_pair(
     }
     let key = pair_key(&p.pair_id);
     let ctx = RunCtx {
+        pair: &p.pair_id,
         st: &st,
         h,
         dt,
@@ -659,11 +670,11 @@ pub fn simulate_pair(
                     &pols.rand.draws[d[2]],
                 ];
                 let keep = run < o.keep_runs;
-                let (met, tr) = ctx.run(s, m, run, keep, sc, x);
-                (s, run, met, keep.then_some(tr))
+                let (met, tr) = ctx.run(s, m, run, keep, sc, x)?;
+                Ok((s, run, met, keep.then_some(tr)))
             },
         )
-        .collect();
+        .collect::<Result<_>>()?;
     let mut results: Vec<(Strategy, Vec<Metrics>)> =
         strategies.iter().map(|&s| (s, Vec::new())).collect();
     let mut traces = Vec::new();
