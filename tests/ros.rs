@@ -560,6 +560,37 @@ fn malformed_cdr_is_an_error_never_a_panic() {
         compiled.extract(&projected).unwrap(),
         compiled.extract(&decode_named(&s, &good).unwrap()).unwrap()
     );
+    for (ty, text, m) in [
+        (
+            "nav_msgs/msg/Odometry",
+            ros2_writer::ODOMETRY,
+            json!({"header": {"stamp": {"sec": 3, "nanosec": 5}, "frame_id": "map"},
+                "child_frame_id": "base_link",
+                "pose": {"pose": {"position": {"x": 3.0, "y": -1.0}, "orientation": {"z": 0.1, "w": 0.99}}},
+                "twist": {"twist": {"linear": {"x": 20.0}, "angular": {"z": 0.02}}}}),
+        ),
+        (
+            "geometry_msgs/msg/AccelWithCovarianceStamped",
+            ros2_writer::ACCEL,
+            json!({"header": {"stamp": {"sec": 3}, "frame_id": "base_link"},
+                "accel": {"accel": {"linear": {"x": 0.3}}}}),
+        ),
+    ] {
+        let s = Schema::compile(ty, text, Wire::Cdr).unwrap();
+        let c = cf_scan::ingest::fleet::ros::layout::Compiled::new(
+            &cf_scan::ingest::fleet::ros::layout::builtin(ty).unwrap(),
+            &s,
+        )
+        .unwrap();
+        let b = encode(&s, &m).unwrap();
+        let full = c.extract(&decode_named(&s, &b).unwrap()).unwrap();
+        assert_eq!(
+            c.extract(&decode_need(&s, &b, &c.need(&s), 0).unwrap())
+                .unwrap(),
+            full,
+            "{ty}"
+        );
+    }
     for n in 0..good.len() {
         let e = decode_named(&s, &good[..n]).unwrap_err();
         assert!(!e.is_empty());
@@ -876,6 +907,19 @@ fn wire_details_against_hand_laid_bytes() {
                 .contains("encapsulation 0x0007")
         );
     }
+    // Empty types nested three deep under fixed arrays: 10^6 values from 200 bytes, which the
+    // per-message budget stops (decoded or skipped).
+    let sep =
+        "\n================================================================================\n";
+    let text = format!(
+        "B[100] b\nuint8 x{sep}MSG: a/B\nC[100] c{sep}MSG: a/C\nD[100] d{sep}MSG: a/D\nuint8 K=1\n"
+    );
+    let s = Schema::compile("a/A", &text, Wire::Ros1).unwrap();
+    let e = decode_named(&s, &[0u8; 200]).unwrap_err();
+    assert!(e.contains("expands into more than"), "{e}");
+    let skip_b = Need::Fields(vec![None, Some(Need::All)]);
+    let e = decode_need(&s, &[0u8; 200], &skip_b, 0).unwrap_err();
+    assert!(e.contains("expands into more than"), "{e}");
     // Four billion empty structs claimed by a fixed array: an error, at once.
     let text = "Z[4000000000] pad\n================================================================================\nMSG: a/Z\nuint8[0] z\n";
     let s = Schema::compile("a/msg/Y", text, Wire::Cdr).unwrap();

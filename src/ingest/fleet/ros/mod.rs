@@ -46,7 +46,8 @@ pub struct RosChannel {
     pub compiled: Compiled,
     /// The fields `compiled` reads: the decoder skips the others.
     pub need: wire::Need,
-    /// Values the last message decoded into (the next one's allocation).
+    /// Values the last message decoded into (the next one's allocation). A `Cell`: a channel
+    /// is read by one thread.
     last_len: std::cell::Cell<usize>,
 }
 

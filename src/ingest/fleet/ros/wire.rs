@@ -2,12 +2,15 @@
 //!
 //! Hand-written because no crate decodes both serialisations from a runtime schema without
 //! building a map of owned strings per message (`re_ros_msg::deserialize` does, for CDR only).
-//! Here a message decodes into one flat vector of values (one allocation per message, none
-//! per struct), strings borrow the payload, arrays of primitives stay byte slices until an
-//! element is read, and a [`Need`] (the fields a layout reads, compiled once per channel)
-//! makes every other field a skip over its bytes: a 36-double covariance is one bounds check,
-//! a struct nobody reads allocates nothing. Every length is checked against the bytes left
-//! before anything is allocated, in skipped fields too.
+//! Here a message decodes into one flat vector of values (allocated once per message when the
+//! previous message's size is a good guess, never per struct), strings borrow the payload,
+//! arrays of primitives stay byte slices until an element is read, and a [`Need`] (the fields
+//! a layout reads, compiled once per channel) makes every other field a skip over its bytes: a
+//! 36-double covariance is one bounds check, a struct nobody reads allocates nothing. Every
+//! length is checked against the bytes left before anything is allocated, in skipped fields
+//! too (where strings are not checked for UTF-8: nobody reads them); and the values decoded or
+//! skipped per message are bounded by a budget proportional to its size, so that a schema of
+//! empty types nested deep cannot expand a few bytes into billions of values.
 
 use super::schema::{MAX_DEPTH, Prim, Schema, Ty, Wire};
 
@@ -27,9 +30,11 @@ pub enum Val<'a> {
         start: usize,
         len: usize,
     },
-    /// Struct of schema type `ty`: its fields, in schema order, are `vals[start..]`.
+    /// Struct of schema type `ty`: its fields, in schema order, are `vals[start..start + len]`.
     Msg {
-        ty: usize,
+        /// u32s keep a value at 24 bytes.
+        ty: u32,
+        len: u32,
         start: usize,
     },
     /// A field the [`Need`] does not read (its bytes were skipped).
@@ -89,21 +94,26 @@ impl<'a> Decoded<'a> {
     /// Field `i` of struct value `v`.
     pub fn field(&self, v: Val<'a>, i: usize) -> Option<Val<'a>> {
         match v {
-            Val::Msg { start, .. } => self.vals.get(start + i).copied(),
+            Val::Msg { start, len, .. } if i < len as usize => {
+                self.vals.get(start.checked_add(i)?).copied()
+            }
             _ => None,
         }
     }
     /// The elements of a non-primitive array value (empty for anything else).
     pub fn elems(&self, v: Val<'a>) -> &[Val<'a>] {
         match v {
-            Val::Arr { start, len } => &self.vals[start..start + len],
+            Val::Arr { start, len } => start
+                .checked_add(len)
+                .and_then(|end| self.vals.get(start..end))
+                .unwrap_or(&[]),
             _ => &[],
         }
     }
     /// Element `i` of an array value (primitive arrays decoded on access).
     pub fn index(&self, v: Val<'a>, i: usize) -> Option<Val<'a>> {
         match v {
-            Val::Arr { start, len } if i < len => self.vals.get(start + i).copied(),
+            Val::Arr { start, len } if i < len => self.vals.get(start.checked_add(i)?).copied(),
             Val::Prims(p, be, b) => {
                 let n = p.size();
                 let s = b.get(i.checked_mul(n)?..i.checked_add(1)?.checked_mul(n)?)?;
@@ -194,7 +204,8 @@ pub fn decode<'a>(
             be: false,
             max_align: 0,
             cdr: false,
-            vals: Vec::with_capacity(capacity),
+            vals: Vec::with_capacity(capacity.min(budget(data.len()))),
+            budget: budget(data.len()),
         },
         Wire::Cdr => {
             let h = data.get(..4).ok_or_else(|| {
@@ -223,7 +234,8 @@ pub fn decode<'a>(
                 be,
                 max_align,
                 cdr: true,
-                vals: Vec::with_capacity(capacity),
+                vals: Vec::with_capacity(capacity.min(budget(data.len()))),
+                budget: budget(data.len()),
             }
         }
     };
@@ -240,6 +252,15 @@ struct Reader<'a> {
     max_align: usize,
     cdr: bool,
     vals: Vec<Val<'a>>,
+    /// Values left to decode or skip in this message.
+    budget: usize,
+}
+
+/// Values a message of `n` bytes may decode or skip: every value but an empty struct or array
+/// takes at least a byte, so real messages stay far below (a struct of k one-byte fields is
+/// k + 1 values in k bytes).
+fn budget(n: usize) -> usize {
+    n.saturating_mul(16).saturating_add(4096)
 }
 
 impl<'a> Reader<'a> {
@@ -321,6 +342,7 @@ impl<'a> Reader<'a> {
                     let b = self.take(n * p.size())?;
                     return Ok(Val::Prims(p, self.be, b));
                 }
+                self.charge(n)?;
                 let start = self.vals.len();
                 self.vals.resize(start + n, Val::Skip);
                 for k in 0..n {
@@ -331,6 +353,7 @@ impl<'a> Reader<'a> {
             }
             Ty::Struct(i) => {
                 let t = &s.types[*i];
+                self.charge(t.fields.len())?;
                 let start = self.vals.len();
                 self.vals.resize(start + t.fields.len(), Val::Skip);
                 for (k, f) in t.fields.iter().enumerate() {
@@ -345,9 +368,37 @@ impl<'a> Reader<'a> {
                     .map_err(|e| at(&f.name, e))?;
                     self.vals[start + k] = v;
                 }
-                Ok(Val::Msg { ty: *i, start })
+                Ok(Val::Msg {
+                    // A schema has far fewer than 2^32 types and fields per type.
+                    ty: *i as u32,
+                    len: t.fields.len() as u32,
+                    start,
+                })
             }
         }
+    }
+
+    /// Counts `n` values (a struct's fields, an array's elements) against the message's budget.
+    #[inline]
+    fn charge(&mut self, n: usize) -> Result<(), String> {
+        match self.budget.checked_sub(n) {
+            Some(b) => {
+                self.budget = b;
+                Ok(())
+            }
+            None => Err(self.over_budget()),
+        }
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn over_budget(&self) -> String {
+        format!(
+            "a message of {} bytes expands into more than {} values (empty types nested or \
+             repeated)",
+            self.b.len(),
+            budget(self.b.len())
+        )
     }
 
     /// A string's bytes without CDR's terminating NUL.
@@ -406,12 +457,14 @@ impl<'a> Reader<'a> {
                     }
                     self.take(n * p.size())?;
                 } else {
+                    self.charge(n)?;
                     for _ in 0..n {
                         self.skip(s, e, depth + 1)?;
                     }
                 }
             }
             Ty::Struct(i) => {
+                self.charge(s.types[*i].fields.len())?;
                 for f in &s.types[*i].fields {
                     self.skip(s, &f.ty, depth + 1).map_err(|e| at(&f.name, e))?;
                 }
