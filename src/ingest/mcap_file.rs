@@ -19,6 +19,72 @@ use crate::{Error, Result};
 /// MCAP magic: `\x89MCAP0\r\n`.
 pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
+/// Largest uncompressed chunk read, bytes. Recorders write chunks of 1 to a few MiB (rosbag2
+/// 768 KiB, the mcap CLI 4 MiB); a chunk is held whole while it is checked, so this bounds
+/// the memory one chunk can take (its records cost at most about three times their bytes).
+pub const MAX_CHUNK_BYTES: u64 = 256 << 20;
+
+/// The records of one chunk, checked against its header: a chunk that claims more than
+/// [`MAX_CHUNK_BYTES`], or whose payload decompresses to another size than its
+/// `uncompressed_size` (a decompression bomb, a corrupt header), is an error.
+///
+/// Compressed chunks are decompressed here, reading at most one byte past the claimed size,
+/// and the mcap crate then parses the uncompressed bytes: its own streaming decompressor
+/// subtracts what it wrote from what the header claimed without a check (mcap 0.25,
+/// `linear_reader.rs`), which wraps (release) or panics (debug) on a bomb.
+fn chunk_records(
+    header: mcap::records::ChunkHeader,
+    data: &[u8],
+) -> std::result::Result<Vec<Record<'static>>, String> {
+    let claimed = header.uncompressed_size;
+    if claimed > MAX_CHUNK_BYTES {
+        return Err(format!(
+            "claims {claimed} bytes uncompressed, more than the {} MiB cf-scan reads per chunk",
+            MAX_CHUNK_BYTES >> 20
+        ));
+    }
+    let decoded: Option<Vec<u8>> = match header.compression.as_str() {
+        "" => None,
+        c @ ("zstd" | "lz4") => {
+            let mut out = Vec::new();
+            let r: std::io::Result<usize> = if c == "zstd" {
+                zstd::stream::read::Decoder::new(data)
+                    .and_then(|d| d.take(claimed + 1).read_to_end(&mut out))
+            } else {
+                lz4::Decoder::new(data).and_then(|d| d.take(claimed + 1).read_to_end(&mut out))
+            };
+            r.map_err(|e| format!("{c} payload does not decompress: {e}"))?;
+            Some(out)
+        }
+        other => return Err(format!("unsupported compression `{other}`")),
+    };
+    let size = decoded.as_ref().map_or(data.len(), Vec::len) as u64;
+    if size > claimed {
+        return Err(format!(
+            "decompresses past its declared uncompressed_size of {claimed} bytes"
+        ));
+    }
+    if size < claimed {
+        return Err(format!(
+            "holds {size} bytes uncompressed, its header says {claimed} (uncompressed_size)"
+        ));
+    }
+    let records = match &decoded {
+        None => mcap::read::ChunkReader::new(header, data)
+            .and_then(|it| it.map(|r| r.map(Record::into_owned)).collect()),
+        Some(out) => {
+            let plain = mcap::records::ChunkHeader {
+                compression: String::new(),
+                compressed_size: out.len() as u64,
+                ..header
+            };
+            mcap::read::ChunkReader::new(plain, out)
+                .and_then(|it| it.map(|r| r.map(Record::into_owned)).collect())
+        }
+    };
+    records.map_err(|e| e.to_string())
+}
+
 /// A channel as declared in the file.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct ChannelInfo {
@@ -176,10 +242,7 @@ pub fn read_mcap(
                     info.compressions.push(header.compression.clone());
                 }
                 // Validate the whole chunk before delivering any of its messages.
-                let inner: std::result::Result<Vec<Record<'_>>, mcap::McapError> =
-                    mcap::read::ChunkReader::new(header, &data)
-                        .and_then(|it| it.collect::<std::result::Result<Vec<_>, _>>());
-                match inner {
+                match chunk_records(header, &data) {
                     Ok(records) => {
                         for rec in records {
                             handle(rec, &mut info, in_summary, on_message)?;
@@ -296,4 +359,69 @@ fn read_full(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
         }
     }
     Ok(n)
+}
+
+#[cfg(test)]
+mod bomb_tests {
+    use super::*;
+
+    /// An MCAP file with one zstd chunk of `zeros` bytes of zeros that claims
+    /// `claimed` bytes uncompressed.
+    fn bomb(zeros: usize, claimed: u64) -> Vec<u8> {
+        let z = zstd::encode_all(std::io::repeat(0).take(zeros as u64), 3).unwrap();
+        let s = |b: &[u8]| [&(b.len() as u32).to_le_bytes()[..], b].concat();
+        let r = |op: u8, b: &[u8]| [&[op][..], &(b.len() as u64).to_le_bytes(), b].concat();
+        let mut chunk = Vec::new();
+        for x in [0u64, 0, claimed] {
+            chunk.extend_from_slice(&x.to_le_bytes());
+        }
+        chunk.extend_from_slice(&0u32.to_le_bytes());
+        chunk.extend(s(b"zstd"));
+        chunk.extend_from_slice(&(z.len() as u64).to_le_bytes());
+        chunk.extend(z);
+        let mut f = MAGIC.to_vec();
+        f.extend(r(0x01, &[s(b""), s(b"")].concat()));
+        f.extend(r(0x06, &chunk));
+        f.extend(r(0x0f, &0u32.to_le_bytes()));
+        f.extend(r(0x02, &[0u8; 20]));
+        f.extend_from_slice(MAGIC);
+        f
+    }
+
+    /// A chunk that decompresses far past its declared size, or claims more than cf-scan reads
+    /// per chunk, is an error naming the chunk (strict) or a skipped chunk (lenient), found
+    /// after at most its claimed size: 64 MiB of zeros claimed as 1000 bytes used to be held as
+    /// seven million empty records.
+    #[test]
+    fn decompression_bombs_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        for (zeros, claimed, why) in [
+            (
+                64 << 20,
+                1000,
+                "decompresses past its declared uncompressed_size of 1000",
+            ),
+            (1 << 10, 1 << 60, "more than the 256 MiB"),
+            (
+                1 << 10,
+                5000,
+                "holds 1024 bytes uncompressed, its header says 5000",
+            ),
+        ] {
+            let p = dir.path().join("bomb.mcap");
+            std::fs::write(&p, bomb(zeros, claimed)).unwrap();
+            let e = read_mcap(&p, true, &mut |_| Ok(()))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("bomb.mcap") && e.contains(why), "{e}");
+            let info = read_mcap(&p, false, &mut |_| Ok(())).unwrap();
+            assert!(
+                info.warnings
+                    .iter()
+                    .any(|w| w.contains(why) && w.contains("skipped")),
+                "{:?}",
+                info.warnings
+            );
+        }
+    }
 }
