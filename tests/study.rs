@@ -81,6 +81,7 @@ fn study_writes_table_i_and_simulate_reproduces_it_from_the_policy_files() {
         "subsets",
         "table.csv",
         "table.md",
+        "trajectories.parquet",
     ] {
         assert!(listing(&out).contains(&f.to_string()), "{f} missing");
     }
@@ -190,6 +191,13 @@ fn study_writes_table_i_and_simulate_reproduces_it_from_the_policy_files() {
     assert_eq!(
         std::fs::read_to_string(out.join("table.csv")).unwrap(),
         std::fs::read_to_string(sim.join("table.csv")).unwrap()
+    );
+    online_intensity_is_the_offline_score_of_the_simulated_trajectory(
+        &sim,
+        &out.join("model.json"),
+        &out.join("frames.parquet"),
+        &out.join("scores.parquet"),
+        tmp.path(),
     );
     // Switching on w2 with π_int's threshold on js is refused without --i0.
     let o = cf_scan(&[
@@ -316,4 +324,82 @@ fn small_inputs_are_split_in_proportion_and_bad_inputs_are_named() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("no-such-pair"), "{err}");
     assert!(!tmp.path().join("x").exists());
+}
+
+/// `trajectories.parquet` scored by `cf-scan score`: the online intensity of every controlled
+/// step equals the offline js of the simulated sample before it (whose history it saw), and it
+/// differs from the human's js wherever the simulated history differs from the human's.
+fn online_intensity_is_the_offline_score_of_the_simulated_trajectory(
+    sim: &Path,
+    model: &Path,
+    human_frames: &Path,
+    human_scores: &Path,
+    tmp: &Path,
+) {
+    use arrow::array::{Array, Float64Array, Int64Array, StringArray};
+    let traj = sim.join("trajectories.parquet");
+    let scored = tmp.join("traj-scores.parquet");
+    run_ok(&[
+        "score",
+        traj.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "--out",
+        scored.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let offline: BTreeMap<(String, i64), f64> = common::read_scores(&scored)
+        .into_iter()
+        .map(|(id, f, js, _)| ((id, f), js))
+        .collect();
+    let human: BTreeMap<(String, i64), f64> = common::read_scores(human_scores)
+        .into_iter()
+        .map(|(id, f, js, _)| ((id, f), js))
+        .collect();
+    // Per trajectory: (human pair, frames, v, gap, a, online intensity).
+    type Run = (String, Vec<i64>, Vec<[f64; 3]>, Vec<Option<f64>>);
+    let mut runs: BTreeMap<String, Run> = BTreeMap::new();
+    let human_pairs = cf_scan::pairs::read_frames(human_frames).unwrap();
+    for b in cf_scan::io::read_batches(&traj).unwrap() {
+        let s = |n: &str| b.column_by_name(n).unwrap().as_any().downcast_ref::<StringArray>().unwrap().clone();
+        let i = |n: &str| b.column_by_name(n).unwrap().as_any().downcast_ref::<Int64Array>().unwrap().clone();
+        let f = |n: &str| b.column_by_name(n).unwrap().as_any().downcast_ref::<Float64Array>().unwrap().clone();
+        let (id, hp, fr) = (s("pair_id"), s("human_pair_id"), i("frame"));
+        let (v, gap, a, on) = (f("v_foll"), f("gap"), f("a_foll"), f("online_intensity"));
+        for r in 0..b.num_rows() {
+            let e = runs
+                .entry(id.value(r).to_string())
+                .or_insert_with(|| (hp.value(r).to_string(), vec![], vec![], vec![]));
+            e.1.push(fr.value(r));
+            e.2.push([v.value(r), gap.value(r), a.value(r)]);
+            e.3.push(on.is_valid(r).then(|| on.value(r)));
+        }
+    }
+    assert!(!runs.is_empty());
+    let h = 5;
+    let (mut equal, mut differing) = (0, 0);
+    for (id, (hp, frames, xs, online)) in &runs {
+        let hpair = human_pairs.iter().find(|p| &p.pair_id == hp).unwrap();
+        let start = hpair.samples.frame.iter().position(|f| *f == frames[0]).unwrap();
+        for k in h..frames.len() {
+            let Some(on) = online[k] else {
+                panic!("{id}: no online intensity at step {k}");
+            };
+            // Step k chose a[k] after seeing samples k-h..k-1: the offline window ending at k-1.
+            let off = offline[&(id.clone(), frames[k - 1])];
+            assert_eq!(on.to_bits(), off.to_bits(), "{id} step {k}: online {on}, offline {off}");
+            equal += 1;
+            let hs = &hpair.samples;
+            let same_history = (k - h..k).all(|j| {
+                let q = start + j;
+                xs[j] == [hs.v_foll[q], hs.gap[q], hs.a_foll[q]]
+            });
+            if !same_history {
+                let hj = human[&(hp.clone(), frames[k - 1])];
+                assert_ne!(on, hj, "{id} step {k}: the human's js for another history");
+                differing += 1;
+            }
+        }
+    }
+    assert!(differing > equal / 2, "{differing} of {equal} steps with a history of their own");
 }
