@@ -361,9 +361,30 @@ fn online_intensity_is_the_offline_score_of_the_simulated_trajectory(
     let mut runs: BTreeMap<String, Run> = BTreeMap::new();
     let human_pairs = cf_scan::pairs::read_frames(human_frames).unwrap();
     for b in cf_scan::io::read_batches(&traj).unwrap() {
-        let s = |n: &str| b.column_by_name(n).unwrap().as_any().downcast_ref::<StringArray>().unwrap().clone();
-        let i = |n: &str| b.column_by_name(n).unwrap().as_any().downcast_ref::<Int64Array>().unwrap().clone();
-        let f = |n: &str| b.column_by_name(n).unwrap().as_any().downcast_ref::<Float64Array>().unwrap().clone();
+        let s = |n: &str| {
+            b.column_by_name(n)
+                .unwrap()
+                .as_any()
+                .downcast_ref::<StringArray>()
+                .unwrap()
+                .clone()
+        };
+        let i = |n: &str| {
+            b.column_by_name(n)
+                .unwrap()
+                .as_any()
+                .downcast_ref::<Int64Array>()
+                .unwrap()
+                .clone()
+        };
+        let f = |n: &str| {
+            b.column_by_name(n)
+                .unwrap()
+                .as_any()
+                .downcast_ref::<Float64Array>()
+                .unwrap()
+                .clone()
+        };
         let (id, hp, fr) = (s("pair_id"), s("human_pair_id"), i("frame"));
         let (v, gap, a, on) = (f("v_foll"), f("gap"), f("a_foll"), f("online_intensity"));
         for r in 0..b.num_rows() {
@@ -380,14 +401,23 @@ fn online_intensity_is_the_offline_score_of_the_simulated_trajectory(
     let (mut equal, mut differing) = (0, 0);
     for (id, (hp, frames, xs, online)) in &runs {
         let hpair = human_pairs.iter().find(|p| &p.pair_id == hp).unwrap();
-        let start = hpair.samples.frame.iter().position(|f| *f == frames[0]).unwrap();
+        let start = hpair
+            .samples
+            .frame
+            .iter()
+            .position(|f| *f == frames[0])
+            .unwrap();
         for k in h..frames.len() {
             let Some(on) = online[k] else {
                 panic!("{id}: no online intensity at step {k}");
             };
             // Step k chose a[k] after seeing samples k-h..k-1: the offline window ending at k-1.
             let off = offline[&(id.clone(), frames[k - 1])];
-            assert_eq!(on.to_bits(), off.to_bits(), "{id} step {k}: online {on}, offline {off}");
+            assert_eq!(
+                on.to_bits(),
+                off.to_bits(),
+                "{id} step {k}: online {on}, offline {off}"
+            );
             equal += 1;
             let hs = &hpair.samples;
             let same_history = (k - h..k).all(|j| {
@@ -401,5 +431,8 @@ fn online_intensity_is_the_offline_score_of_the_simulated_trajectory(
             }
         }
     }
-    assert!(differing > equal / 2, "{differing} of {equal} steps with a history of their own");
+    assert!(
+        differing > equal / 2,
+        "{differing} of {equal} steps with a history of their own"
+    );
 }
