@@ -185,3 +185,32 @@ fn corrupt_ground_truth_sidecar() {
     assert!(!err.contains("panicked"), "{err}");
     assert!(!out.exists(), "output left behind");
 }
+
+/// A model whose covariance is not symmetric is refused naming the file (only one triangle was
+/// read, so the other could hold anything).
+#[test]
+fn asymmetric_model_covariance() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = synth_dir(tmp.path(), 0.5, 6);
+    let model = tmp.path().join("model.json");
+    common::fit_small_model(&data, &model, 2);
+    let mut m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
+    m["covariances"][0][0][22] = serde_json::json!(1e6);
+    let bad = tmp.path().join("asym.json");
+    std::fs::write(&bad, m.to_string()).unwrap();
+    let out = tmp.path().join("scores.parquet");
+    let o = cf_scan(&[
+        "score",
+        data.to_str().unwrap(),
+        "--model",
+        bad.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("asym.json") && err.contains("not symmetric"), "{err}");
+    assert!(!out.exists());
+}

@@ -74,7 +74,7 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
     let r = study(&a.inputs, &o, &a.out, &bars)?;
     print!("{}", r.text);
     println!(
-        "wrote {0}/table.md, table.csv, simulation.rrd (rerun {0}/simulation.rrd), policies/, subsets/",
+        "wrote {0}/table.md, table.csv, simulation.rrd (rerun {0}/simulation.rrd), trajectories.parquet, policies/, subsets/",
         a.out.display()
     );
     Ok(())

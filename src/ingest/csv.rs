@@ -72,12 +72,20 @@ pub(crate) fn expect_header(path: &Path, header: &[String], expected: &[&str]) -
     Err(Error::input(path, msg))
 }
 
+/// The names quoted, the first 20 of a longer list and how many more (a header of a million
+/// columns gives a line, not megabytes).
 fn quote_list(names: &[&str]) -> String {
-    names
+    const SHOWN: usize = 20;
+    let mut s = names
         .iter()
+        .take(SHOWN)
         .map(|n| format!("`{n}`"))
         .collect::<Vec<_>>()
-        .join(", ")
+        .join(", ");
+    if names.len() > SHOWN {
+        s.push_str(&format!(" and {} more", names.len() - SHOWN));
+    }
+    s
 }
 
 /// A CSV file read into memory with known column types.
@@ -199,9 +207,32 @@ fn polars_message(e: &polars::prelude::PolarsError) -> String {
         if l.starts_with("You might want to try") || l.starts_with("Original error") {
             break;
         }
+        // polars' advice names its own reader options, which cf-scan does not expose.
+        let l = l
+            .split("; Consider setting")
+            .next()
+            .unwrap_or(l)
+            .split(" Consider setting")
+            .next()
+            .unwrap_or(l)
+            .trim();
         if !l.is_empty() {
             parts.push(l);
         }
     }
     parts.join("; ")
+}
+
+#[cfg(test)]
+mod tests {
+    /// A million unexpected columns are named in one short line.
+    #[test]
+    fn long_column_lists_are_cut() {
+        let names: Vec<String> = (0..1_000_000).map(|i| format!("c{i}")).collect();
+        let refs: Vec<&str> = names.iter().map(String::as_str).collect();
+        let s = super::quote_list(&refs);
+        assert!(s.starts_with("`c0`, `c1`") && s.ends_with("and 999980 more"), "{s}");
+        assert!(s.len() < 300);
+        assert_eq!(super::quote_list(&["a", "b"]), "`a`, `b`");
+    }
 }

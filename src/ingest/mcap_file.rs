@@ -1,8 +1,8 @@
 //! Reading MCAP files as they come from the field: one linear pass over the records, in bounded
 //! memory (one record or one chunk at a time), whether or not the file has a summary section.
 //!
-//! Records are parsed by the `mcap` crate (`parse_record`, and `ChunkReader` for chunk contents
-//! with CRC validation and zstd/lz4 decompression). The outer record framing (opcode, u64
+//! Records are parsed by the `mcap` crate (`parse_record`); chunks are decompressed (zstd, lz4,
+//! with a bound on the output) and their CRCs checked here. The outer record framing (opcode, u64
 //! length, body) is read here rather than with the crate's linear readers because those stop at
 //! the first error: a field log must yield every complete message before a truncation, skip a
 //! chunk whose CRC does not match and go on, and say at which byte offset each problem is.
@@ -20,22 +20,27 @@ use crate::{Error, Result};
 pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
 /// Largest uncompressed chunk read, bytes. Recorders write chunks of 1 to a few MiB (rosbag2
-/// 768 KiB, the mcap CLI 4 MiB); a chunk is held whole while it is checked, so this bounds
-/// the memory one chunk can take (its records cost at most about three times their bytes).
+/// 768 KiB, the mcap CLI 4 MiB); a chunk's uncompressed bytes are held while it is checked,
+/// and nothing else of it is, so this bounds the memory one chunk takes.
 pub const MAX_CHUNK_BYTES: u64 = 256 << 20;
 
-/// The records of one chunk, checked against its header: a chunk that claims more than
-/// [`MAX_CHUNK_BYTES`], or whose payload decompresses to another size than its
-/// `uncompressed_size` (a decompression bomb, a corrupt header), is an error.
+/// The uncompressed records of one chunk, checked against its header: a chunk that claims
+/// more than [`MAX_CHUNK_BYTES`], or whose payload decompresses to another size than its
+/// `uncompressed_size` (a decompression bomb, a corrupt header), or whose CRC does not match,
+/// is an error. The bytes are then walked once to check that every record parses
+/// ([`chunk_walk`]) before [`chunk_walk`] delivers them: records borrow the bytes, so memory is
+/// the chunk's size whatever its records are (tiny records used to cost ten times their bytes
+/// as owned values).
 ///
-/// Compressed chunks are decompressed here, reading at most one byte past the claimed size,
-/// and the mcap crate then parses the uncompressed bytes: its own streaming decompressor
-/// subtracts what it wrote from what the header claimed without a check (mcap 0.25,
-/// `linear_reader.rs`), which wraps (release) or panics (debug) on a bomb.
-fn chunk_records(
-    header: mcap::records::ChunkHeader,
-    data: &[u8],
-) -> std::result::Result<Vec<Record<'static>>, String> {
+/// Compressed chunks are decompressed here, reading at most one byte past the claimed size:
+/// mcap 0.25's streaming chunk decompressor subtracts what it wrote from what the header
+/// claimed without a check (`linear_reader.rs`), which wraps (release) or panics (debug) on a
+/// bomb.
+fn chunk_bytes<'d>(
+    header: &mcap::records::ChunkHeader,
+    data: &'d [u8],
+) -> std::result::Result<std::borrow::Cow<'d, [u8]>, String> {
+    use std::borrow::Cow;
     let claimed = header.uncompressed_size;
     if claimed > MAX_CHUNK_BYTES {
         return Err(format!(
@@ -43,10 +48,11 @@ fn chunk_records(
             MAX_CHUNK_BYTES >> 20
         ));
     }
-    let decoded: Option<Vec<u8>> = match header.compression.as_str() {
-        "" => None,
+    let bytes: Cow<'d, [u8]> = match header.compression.as_str() {
+        "" => Cow::Borrowed(data),
+        _ if claimed == 0 && data.is_empty() => Cow::Borrowed(data),
         c @ ("zstd" | "lz4") => {
-            let mut out = Vec::new();
+            let mut out = Vec::with_capacity(claimed as usize);
             let r: std::io::Result<usize> = if c == "zstd" {
                 zstd::stream::read::Decoder::new(data)
                     .and_then(|d| d.take(claimed + 1).read_to_end(&mut out))
@@ -54,11 +60,11 @@ fn chunk_records(
                 lz4::Decoder::new(data).and_then(|d| d.take(claimed + 1).read_to_end(&mut out))
             };
             r.map_err(|e| format!("{c} payload does not decompress: {e}"))?;
-            Some(out)
+            Cow::Owned(out)
         }
         other => return Err(format!("unsupported compression `{other}`")),
     };
-    let size = decoded.as_ref().map_or(data.len(), Vec::len) as u64;
+    let size = bytes.len() as u64;
     if size > claimed {
         return Err(format!(
             "decompresses past its declared uncompressed_size of {claimed} bytes"
@@ -69,20 +75,50 @@ fn chunk_records(
             "holds {size} bytes uncompressed, its header says {claimed} (uncompressed_size)"
         ));
     }
-    let records = match &decoded {
-        None => mcap::read::ChunkReader::new(header, data)
-            .and_then(|it| it.map(|r| r.map(Record::into_owned)).collect()),
-        Some(out) => {
-            let plain = mcap::records::ChunkHeader {
-                compression: String::new(),
-                compressed_size: out.len() as u64,
-                ..header
-            };
-            mcap::read::ChunkReader::new(plain, out)
-                .and_then(|it| it.map(|r| r.map(Record::into_owned)).collect())
+    // A CRC of 0 means none was written (MCAP spec).
+    if header.uncompressed_crc != 0 {
+        let crc = crc32fast::hash(&bytes);
+        if crc != header.uncompressed_crc {
+            return Err(format!(
+                "CRC 0x{crc:08x} of its uncompressed records, the header says 0x{:08x}",
+                header.uncompressed_crc
+            ));
         }
-    };
-    records.map_err(|e| e.to_string())
+    }
+    Ok(bytes)
+}
+
+/// Walks the records of a chunk's uncompressed bytes, handing each to `each` (borrowed).
+fn chunk_walk<'b>(
+    mut b: &'b [u8],
+    each: &mut dyn FnMut(Record<'b>) -> Result<()>,
+) -> std::result::Result<Result<()>, String> {
+    let mut at = 0usize;
+    while !b.is_empty() {
+        if b.len() < 9 {
+            return Err(format!("{} stray bytes after the last record", b.len()));
+        }
+        let op = b[0];
+        let len = u64::from_le_bytes(b[1..9].try_into().expect("8 bytes"));
+        let body = usize::try_from(len)
+            .ok()
+            .and_then(|n| b.get(9..9usize.checked_add(n)?))
+            .ok_or_else(|| {
+                format!(
+                    "record at offset {at} of the chunk (opcode 0x{op:02x}) claims {len} bytes, {} are left",
+                    b.len() - 9
+                )
+            })?;
+        let rec = mcap::parse_record(op, body).map_err(|e| {
+            format!("record at offset {at} of the chunk (opcode 0x{op:02x}) does not parse: {e}")
+        })?;
+        if let Err(e) = each(rec) {
+            return Ok(Err(e));
+        }
+        at += 9 + body.len();
+        b = &b[9 + body.len()..];
+    }
+    Ok(Ok(()))
 }
 
 /// A channel as declared in the file.
@@ -242,10 +278,25 @@ pub fn read_mcap(
                     info.compressions.push(header.compression.clone());
                 }
                 // Validate the whole chunk before delivering any of its messages.
-                match chunk_records(header, &data) {
-                    Ok(records) => {
-                        for rec in records {
-                            handle(rec, &mut info, in_summary, on_message)?;
+                // Checked whole (size, CRC, every record parses) before any of its messages is
+                // delivered.
+                let checked = chunk_bytes(&header, &data).and_then(|bytes| {
+                    chunk_walk(&bytes, &mut |_| Ok(()))?.ok();
+                    Ok(bytes)
+                });
+                match checked {
+                    Ok(bytes) => {
+                        match chunk_walk(&bytes, &mut |rec| {
+                            handle(rec, &mut info, in_summary, on_message)
+                        }) {
+                            Ok(delivered) => delivered?,
+                            // Not reached: the same records parsed in the check.
+                            Err(e) => {
+                                return Err(Error::input(
+                                    path,
+                                    format!("chunk at byte {rec_offset}: {e}"),
+                                ));
+                            }
                         }
                     }
                     Err(e) => {

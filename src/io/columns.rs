@@ -23,11 +23,19 @@ pub struct Columns<'a> {
     path: &'a Path,
     /// What the table is, for errors ("frame table", "subset").
     table: &'a str,
+    /// Rows of the file before this batch, so that errors give the row in the file.
+    first_row: usize,
 }
 
 impl<'a> Columns<'a> {
-    pub fn new(batch: &'a RecordBatch, path: &'a Path, table: &'a str) -> Self {
-        Columns { batch, path, table }
+    /// The columns of `batch`, whose first row is row `first_row` of the file.
+    pub fn new(batch: &'a RecordBatch, path: &'a Path, table: &'a str, first_row: usize) -> Self {
+        Columns {
+            batch,
+            path,
+            table,
+            first_row,
+        }
     }
 
     fn get(&self, name: &str) -> Result<&'a ArrayRef> {
@@ -55,11 +63,12 @@ impl<'a> Columns<'a> {
     }
 
     fn f64_of(&self, name: &str, c: &ArrayRef) -> Result<Float64Array> {
-        let seconds = |unit: &TimeUnit| match unit {
+        // Units per second: a division rounds correctly (200000 µs is 0.2 s, not 0.19999…).
+        let per_second = |unit: &TimeUnit| match unit {
             TimeUnit::Second => 1.0,
-            TimeUnit::Millisecond => 1e-3,
-            TimeUnit::Microsecond => 1e-6,
-            TimeUnit::Nanosecond => 1e-9,
+            TimeUnit::Millisecond => 1e3,
+            TimeUnit::Microsecond => 1e6,
+            TimeUnit::Nanosecond => 1e9,
         };
         let scale = match c.data_type() {
             DataType::Float64 => return Ok(downcast::<Float64Array>(c).clone()),
@@ -77,7 +86,7 @@ impl<'a> Columns<'a> {
             | DataType::Decimal64(..)
             | DataType::Decimal128(..)
             | DataType::Decimal256(..) => None,
-            DataType::Duration(u) | DataType::Timestamp(u, _) => Some(seconds(u)),
+            DataType::Duration(u) | DataType::Timestamp(u, _) => Some(per_second(u)),
             DataType::Dictionary(_, v) if is_number(v) => None,
             other => return Err(self.err(name, format!("{other} where numbers are expected"))),
         };
@@ -86,7 +95,7 @@ impl<'a> Columns<'a> {
             Some(s) => {
                 let n = self.cast(name, c, &DataType::Int64)?;
                 let n = downcast::<Int64Array>(&n);
-                n.iter().map(|x| x.map(|x| x as f64 * s)).collect()
+                n.iter().map(|x| x.map(|x| x as f64 / s)).collect()
             }
             None => downcast::<Float64Array>(&self.cast(name, c, &DataType::Float64)?).clone(),
         };
@@ -122,7 +131,10 @@ impl<'a> Columns<'a> {
                         Some(x) if x.fract() == 0.0 && x.abs() <= EXACT => Ok(Some(x as i64)),
                         Some(x) => Err(self.err(
                             name,
-                            format!("{x} at row {row} is not a whole number (an integer column)"),
+                            format!(
+                                "{x} at row {} is not a whole number (an integer column)",
+                                self.first_row + row
+                            ),
                         )),
                     })
                     .collect()
@@ -215,10 +227,10 @@ mod tests {
             ("f32", Arc::new(Float32Array::from(vec![0.5, 1.5]))),
             (
                 "ts",
-                Arc::new(TimestampMillisecondArray::from(vec![1_500, 2_000])),
+                Arc::new(TimestampMillisecondArray::from(vec![1_500, 200])),
             ),
         ]);
-        let c = Columns::new(&b, p, "frame table");
+        let c = Columns::new(&b, p, "frame table", 100);
         for n in ["large", "view", "dict"] {
             let s = c.utf8(n).unwrap();
             assert_eq!((s.value(0), s.value(1)), ("a", "b"), "{n}");
@@ -230,13 +242,13 @@ mod tests {
         );
         let e = c.i64("half").unwrap_err().to_string();
         assert!(
-            e.contains("t.parquet") && e.contains("`half`") && e.contains("row 1"),
+            e.contains("t.parquet") && e.contains("`half`") && e.contains("row 101"),
             "{e}"
         );
         let e = c.i64("big").unwrap_err().to_string();
         assert!(e.contains("`big`"), "{e}");
         assert_eq!(c.f64("f32").unwrap(), Float64Array::from(vec![0.5, 1.5]));
-        assert_eq!(c.f64("ts").unwrap(), Float64Array::from(vec![1.5, 2.0]));
+        assert_eq!(c.f64("ts").unwrap(), Float64Array::from(vec![1.5, 0.2]));
         assert_eq!(c.f64("i32").unwrap().value(0), 3.0);
         let e = c.f64("large").unwrap_err().to_string();
         assert!(e.contains("`large`") && e.contains("numbers"), "{e}");

@@ -129,6 +129,20 @@ impl GmrModel {
                     "component {c}: mean or covariance is not of dimension {d}"
                 )));
             }
+            // Only one triangle is used downstream: an asymmetric matrix is a broken file, not a
+            // model (tolerance for round-off of files written elsewhere, relative to the scale).
+            for i in 0..d {
+                for j in 0..i {
+                    let scale = (s[i][i] * s[j][j]).abs().sqrt();
+                    if (s[i][j] - s[j][i]).abs() > 1e-8 * scale {
+                        return Err(ModelError::Malformed(format!(
+                            "component {c}: covariance is not symmetric ([{i}][{j}] = {}, \
+                             [{j}][{i}] = {})",
+                            s[i][j], s[j][i]
+                        )));
+                    }
+                }
+            }
             covs.push(s.iter().flatten().copied().collect::<Vec<f64>>());
         }
         let all_finite = self

@@ -182,11 +182,10 @@ pub fn batches_to_pairs(
     what: &std::path::Path,
 ) -> crate::Result<Vec<Pair>> {
     let mut pairs: Vec<Pair> = Vec::new();
-    // Ids of the pairs before the current one: a pair whose rows are not adjacent is an error,
-    // not two pairs of one id.
-    let mut done: std::collections::HashSet<String> = Default::default();
+    // Rows of the batches before this one, so that errors give the row in the file.
+    let mut before = 0;
     for batch in batches {
-        let c = crate::io::Columns::new(batch, what, "frame table");
+        let c = crate::io::Columns::new(batch, what, "frame table", before);
         let utf8 = |name: &str| c.utf8(name);
         let i64s = |name: &str| c.i64(name);
         let f64s = |name: &str| c.f64(name);
@@ -218,7 +217,7 @@ pub fn batches_to_pairs(
                 if null {
                     return Err(crate::Error::input(
                         what,
-                        format!("column `{n}` has a null at row {i}"),
+                        format!("column `{n}` has a null at row {}", before + i),
                     ));
                 }
             }
@@ -227,24 +226,12 @@ pub fn batches_to_pairs(
                 if !nullable && fc[k].is_null(i) {
                     return Err(crate::Error::input(
                         what,
-                        format!("column `{n}` has a null at row {i}"),
+                        format!("column `{n}` has a null at row {}", before + i),
                     ));
                 }
             }
             let id = pid.value(i);
             if pairs.last().is_none_or(|p| p.pair_id != id) {
-                if let Some(p) = pairs.last() {
-                    done.insert(p.pair_id.clone());
-                }
-                if done.contains(id) {
-                    return Err(crate::Error::input(
-                        what,
-                        format!(
-                            "the rows of pair `{id}` are not adjacent (row {i} of a batch); \
-                             sort the table by pair_id and frame"
-                        ),
-                    ));
-                }
                 pairs.push(Pair {
                     pair_id: id.to_string(),
                     source: src.value(i).to_string(),
@@ -267,6 +254,7 @@ pub fn batches_to_pairs(
             s.gap.push(fc[6].value(i));
             s.lane.push(opt_i(&lane, i));
         }
+        before += batch.num_rows();
     }
     Ok(pairs)
 }

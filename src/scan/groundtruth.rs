@@ -37,8 +37,10 @@ impl GroundTruth {
     /// Reads a `NN_groundtruth.parquet` written by `cf-scan synth` (`schemas/groundtruth.md`).
     pub fn read(path: &Path) -> Result<GroundTruth> {
         let mut modes = HashMap::new();
+        let mut before = 0;
         for b in read_batches(path)? {
-            let c = crate::io::Columns::new(&b, path, "ground truth");
+            let c = crate::io::Columns::new(&b, path, "ground truth", before);
+            before += b.num_rows();
             let (id, frame, mode) = (c.i64("id")?, c.i64("frame")?, c.utf8("mode")?);
             for i in 0..b.num_rows() {
                 if id.is_null(i) || frame.is_null(i) || mode.is_null(i) {

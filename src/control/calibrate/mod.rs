@@ -550,7 +550,7 @@ pub fn read_subset(path: &std::path::Path, pair: Option<&str>) -> Result<Subset>
     let mut before = 0;
     let mut dt_s = None;
     for b in crate::io::read_batches(path)? {
-        let c = crate::io::Columns::new(&b, path, "subset");
+        let c = crate::io::Columns::new(&b, path, "subset", before);
         let (v, dv, gap, vn) = (
             c.f64("v_foll")?,
             c.f64("dv")?,
@@ -616,7 +616,10 @@ pub fn read_subset(path: &std::path::Path, pair: Option<&str>) -> Result<Subset>
             if let Some(th) = th.filter(|t| t.is_valid(i)).map(|t| t.value(i))
                 && th.is_finite()
             {
-                let val = |c: Option<&Float64Array>| c.map_or(f64::NAN, |c| c.value(i));
+                // A null score (another tool's subset) is NaN, not the value under the null.
+                let val = |c: Option<&Float64Array>| {
+                    c.filter(|c| c.is_valid(i)).map_or(f64::NAN, |c| c.value(i))
+                };
                 let (j, w) = (val(js), val(w2));
                 let g = groups.entry(th.to_bits()).or_insert([
                     th,
