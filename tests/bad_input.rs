@@ -211,6 +211,9 @@ fn asymmetric_model_covariance() {
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
-    assert!(err.contains("asym.json") && err.contains("not symmetric"), "{err}");
+    assert!(
+        err.contains("asym.json") && err.contains("not symmetric"),
+        "{err}"
+    );
     assert!(!out.exists());
 }

@@ -231,7 +231,10 @@ mod tests {
         let names: Vec<String> = (0..1_000_000).map(|i| format!("c{i}")).collect();
         let refs: Vec<&str> = names.iter().map(String::as_str).collect();
         let s = super::quote_list(&refs);
-        assert!(s.starts_with("`c0`, `c1`") && s.ends_with("and 999980 more"), "{s}");
+        assert!(
+            s.starts_with("`c0`, `c1`") && s.ends_with("and 999980 more"),
+            "{s}"
+        );
         assert!(s.len() < 300);
         assert_eq!(super::quote_list(&["a", "b"]), "`a`, `b`");
     }
