@@ -397,7 +397,10 @@ fn online_intensity_is_the_offline_score_of_the_simulated_trajectory(
         }
     }
     assert!(!runs.is_empty());
-    let h = 5;
+    // The model's history window (samples before the step that the online intensity saw).
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(model).unwrap()).unwrap();
+    let h = m["history_steps"].as_u64().unwrap() as usize;
     let (mut equal, mut differing) = (0, 0);
     for (id, (hp, frames, xs, online)) in &runs {
         let hpair = human_pairs.iter().find(|p| &p.pair_id == hp).unwrap();

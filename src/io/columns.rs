@@ -8,12 +8,10 @@
 //! duration or timestamp as seconds), and refused with an error that names the file, the column,
 //! its type and, for a value that does not convert, the row.
 
-use std::path::Path;
-use std::sync::Arc;
-
 use arrow::array::{Array, ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray};
 use arrow::compute::{CastOptions, cast_with_options};
 use arrow::datatypes::{DataType, TimeUnit};
+use std::path::Path;
 
 use crate::{Error, Result};
 
@@ -175,7 +173,6 @@ impl<'a> Columns<'a> {
             ..Default::default()
         };
         cast_with_options(c, to, &opts)
-            .map(|a| -> ArrayRef { Arc::clone(&a) })
             .map_err(|e| self.err(name, format!("{} as {to}: {e}", c.data_type())))
     }
 }
@@ -202,6 +199,7 @@ mod tests {
         TimestampMillisecondArray, UInt64Array,
     };
     use arrow::datatypes::Int8Type;
+    use std::sync::Arc;
 
     fn batch(cols: Vec<(&str, ArrayRef)>) -> RecordBatch {
         RecordBatch::try_from_iter(cols).unwrap()

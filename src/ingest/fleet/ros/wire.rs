@@ -30,12 +30,10 @@ pub enum Val<'a> {
         start: usize,
         len: usize,
     },
-    /// Struct of schema type `ty`: its fields, in schema order, are `vals[start..start + len]`.
+    /// Struct: its fields, in schema order, are `vals[start..start + len]`.
     Msg {
-        /// u32s keep a value at 24 bytes.
-        ty: u32,
-        len: u32,
         start: usize,
+        len: usize,
     },
     /// A field the [`Need`] does not read (its bytes were skipped).
     Skip,
@@ -94,9 +92,7 @@ impl<'a> Decoded<'a> {
     /// Field `i` of struct value `v`.
     pub fn field(&self, v: Val<'a>, i: usize) -> Option<Val<'a>> {
         match v {
-            Val::Msg { start, len, .. } if i < len as usize => {
-                self.vals.get(start.checked_add(i)?).copied()
-            }
+            Val::Msg { start, len } if i < len => self.vals.get(start.checked_add(i)?).copied(),
             _ => None,
         }
     }
@@ -369,10 +365,8 @@ impl<'a> Reader<'a> {
                     self.vals[start + k] = v;
                 }
                 Ok(Val::Msg {
-                    // A schema has far fewer than 2^32 types and fields per type.
-                    ty: *i as u32,
-                    len: t.fields.len() as u32,
                     start,
+                    len: t.fields.len(),
                 })
             }
         }
