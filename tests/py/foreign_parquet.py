@@ -116,7 +116,7 @@ r = subprocess.run(
 )
 assert r.returncode != 0 and "lane" in r.stderr and "bad-lane.parquet" in r.stderr, r.stderr
 assert not os.path.exists(p("x.parquet"))
-print("a lane of 2.5 is refused naming the file and the column:", r.stderr.strip().splitlines()[-1])
+print("a lane that is not a whole number is refused naming the file and the column:", r.stderr.strip().splitlines()[-1])
 
 # A subset rewritten by pandas and polars calibrates as the original does.
 run("scan", p("frames.parquet"), "--model", p("model.json"), "--out", p("scan"), "--quiet")
