@@ -265,6 +265,7 @@ fn quadrature_accuracy_on_a_fitted_model() {
         minutes: 2.0,
         seed: 4,
         lanes: 3,
+        ..Default::default()
     };
     cf_scan::synth::generate(tmp.path(), &opts, |_| {}).unwrap();
     let files =

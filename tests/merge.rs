@@ -27,6 +27,7 @@ fn merged_partials_give_the_single_scan() {
         minutes: 1.0,
         seed: 11,
         lanes: 3,
+        ..Default::default()
     };
     cf_scan::synth::generate(&data, &synth, |_| {}).unwrap();
     let model_path = tmp.path().join("model.json");

@@ -16,6 +16,7 @@ fn setup(tmp: &Path) -> (PathBuf, PathBuf) {
         minutes: 0.5,
         seed: 23,
         lanes: 2,
+        ..Default::default()
     };
     cf_scan::synth::generate(&data, &synth, |_| {}).unwrap();
     let model = tmp.join("model.json");
@@ -291,6 +292,7 @@ fn fit_on_a_size_weighted_sample_of_inputs_is_reproducible() {
         minutes: 0.5,
         seed: 29,
         lanes: 2,
+        ..Default::default()
     };
     cf_scan::synth::generate(&data, &synth, |_| {}).unwrap();
     let fit = |out: &Path, seed: &str| {

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use cf_scan::Result;
-use cf_scan::synth::{SynthOptions, generate};
+use cf_scan::synth::{Interaction, SynthOptions, generate};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -21,6 +21,18 @@ pub struct Args {
     /// Lanes per carriageway.
     #[arg(long, default_value_t = 3)]
     lanes: usize,
+    /// How drivers respond to their leaders: `normal` (reacting and drifting spells), or a
+    /// control: `none` (nobody reacts; free flow at each lane's pace) or `strong` (everybody
+    /// reacts all the time).
+    #[arg(long, value_enum, default_value_t = World::Normal)]
+    interaction: World,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum World {
+    Normal,
+    None,
+    Strong,
 }
 
 pub fn run(a: Args, quiet: bool) -> Result<()> {
@@ -29,6 +41,11 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         minutes: a.minutes,
         seed: a.seed.seed,
         lanes: a.lanes,
+        interaction: match a.interaction {
+            World::Normal => Interaction::Normal,
+            World::None => Interaction::None,
+            World::Strong => Interaction::Strong,
+        },
     };
     let pb = super::progress(quiet, a.recordings as u64, "recordings");
     let recs = generate(&a.out, &opts, |i| pb.set_position(i as u64))?;

@@ -11,7 +11,8 @@ use crate::report::review::Why;
 use crate::sample::{Kind, Per, Selection, SubsetSpec, group_seed, select};
 use crate::stats;
 
-use super::partial::{Labels, Partial, Scored};
+use super::groundtruth::Mode;
+use super::partial::Scored;
 use super::{By, ReviewChoice, ScanOptions};
 
 /// What the scores say, computed from the merged partial.
@@ -30,7 +31,8 @@ pub struct Findings {
     /// Population quantile thresholds (percent, top, bottom) of js and w2, one per fraction.
     pub js_lines: Vec<(f64, f64, f64)>,
     pub w2_lines: Vec<(f64, f64, f64)>,
-    pub labels: Labels,
+    /// What the ground truth says (synthetic recordings only).
+    pub truth: Option<TruthFigures>,
     /// Review pairs by pair index, with the reason.
     pub review: HashMap<usize, Why>,
     /// Pairs with data-quality flags left out of the review.
@@ -109,7 +111,6 @@ pub fn subset_specs(fractions: &[f64]) -> Vec<SubsetSpec> {
 
 /// Everything but the subsets: distributions, correlation, thresholds, review pairs.
 pub fn statistics(
-    part: &Partial,
     scored: &[&Scored],
     specs: Vec<SubsetSpec>,
     selections: Vec<Vec<Selection>>,
@@ -124,6 +125,7 @@ pub fn statistics(
         all_w2.extend_from_slice(&s.scores.w2);
     }
     let rho = stats::spearman(&all_js, &all_w2);
+    let truth = truth_figures(scored, &selections);
     let elig_rows = eligible_rows(scored);
     let mut eligible_sorted: Vec<f64> = scored
         .iter()
@@ -166,7 +168,7 @@ pub fn statistics(
         rho,
         js_lines,
         w2_lines,
-        labels: part.labels(),
+        truth,
         review,
         review_excluded,
     }
@@ -224,4 +226,130 @@ fn choose_review(
         }
     }
     (out, excluded)
+}
+
+/// How the scores meet the ground truth of synthetic recordings.
+#[derive(Debug, Clone)]
+pub struct TruthFigures {
+    /// js and w2 of frames whose follower reacts over the whole future window.
+    pub js_reacting: Vec<f64>,
+    pub w2_reacting: Vec<f64>,
+    /// js and w2 of frames whose follower drifts over the whole future window.
+    pub js_drifting: Vec<f64>,
+    pub w2_drifting: Vec<f64>,
+    /// The counterfactual influence against the scores (`None`: no frame has one).
+    pub influence: Option<InfluenceFigures>,
+    /// Mean influence (m/s²) of each subset's frames, in the findings' spec order (NaN: none
+    /// known), and of all eligible frames.
+    pub subset_influence: Vec<f64>,
+    pub eligible_influence: f64,
+}
+
+/// The scores against the leader's counterfactual influence, over the frames that have one.
+#[derive(Debug, Clone)]
+pub struct InfluenceFigures {
+    pub frames: usize,
+    /// Mean and quantiles (p50, p90, p99) of the influence, m/s², and the fraction of frames
+    /// where it is exactly 0 (no leader effect at all in the driver model).
+    pub mean: f64,
+    pub quantiles: [f64; 3],
+    pub zero_fraction: f64,
+    /// Spearman rank correlation of js and of w2 with the influence.
+    pub spearman_js: f64,
+    pub spearman_w2: f64,
+    /// The top-decile threshold of the influence (m/s²), the frames at or above it (and above
+    /// 0), and the ROC AUC of js and w2 for those frames against the rest (NaN: no such frames,
+    /// or no others).
+    pub top_threshold: f64,
+    pub top_frames: usize,
+    pub auc_js: f64,
+    pub auc_w2: f64,
+}
+
+/// Fraction of frames counted as high influence.
+pub const TOP_INFLUENCE: f64 = 0.10;
+
+fn truth_figures(scored: &[&Scored], selections: &[Vec<Selection>]) -> Option<TruthFigures> {
+    if scored.iter().all(|s| s.truth.is_empty()) {
+        return None;
+    }
+    let mut t = TruthFigures {
+        js_reacting: Vec::new(),
+        w2_reacting: Vec::new(),
+        js_drifting: Vec::new(),
+        w2_drifting: Vec::new(),
+        influence: None,
+        subset_influence: Vec::new(),
+        eligible_influence: f64::NAN,
+    };
+    let (mut infl, mut js, mut w2) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut elig_sum, mut elig_n) = (0.0, 0usize);
+    for s in scored {
+        for (k, ft) in s.truth.iter().enumerate() {
+            let (a, b) = match ft.mode {
+                Some(Mode::Reacting) => (&mut t.js_reacting, &mut t.w2_reacting),
+                Some(Mode::Drifting) => (&mut t.js_drifting, &mut t.w2_drifting),
+                _ => (&mut Vec::new(), &mut Vec::new()),
+            };
+            a.push(s.scores.js[k]);
+            b.push(s.scores.w2[k]);
+            if ft.influence.is_finite() {
+                infl.push(ft.influence);
+                js.push(s.scores.js[k]);
+                w2.push(s.scores.w2[k]);
+                if s.eligible[k] {
+                    elig_sum += ft.influence;
+                    elig_n += 1;
+                }
+            }
+        }
+    }
+    t.eligible_influence = elig_sum / elig_n as f64;
+    t.subset_influence = selections
+        .iter()
+        .map(|sel| {
+            let (mut sum, mut n) = (0.0, 0usize);
+            for (s, r) in scored.iter().zip(sel) {
+                for &k in &r.rows {
+                    if let Some(x) = s.truth.get(k).map(|t| t.influence)
+                        && x.is_finite()
+                    {
+                        sum += x;
+                        n += 1;
+                    }
+                }
+            }
+            sum / n as f64
+        })
+        .collect();
+    if !infl.is_empty() {
+        let mut sorted = infl.clone();
+        sorted.sort_by(f64::total_cmp);
+        let q = |p: f64| stats::quantile_sorted(&sorted, p);
+        let top_threshold = q(1.0 - TOP_INFLUENCE);
+        let (mut pos_js, mut neg_js, mut pos_w2, mut neg_w2) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for ((&x, &j), &w) in infl.iter().zip(&js).zip(&w2) {
+            if x >= top_threshold && x > 0.0 {
+                pos_js.push(j);
+                pos_w2.push(w);
+            } else {
+                neg_js.push(j);
+                neg_w2.push(w);
+            }
+        }
+        t.influence = Some(InfluenceFigures {
+            frames: infl.len(),
+            mean: infl.iter().sum::<f64>() / infl.len() as f64,
+            quantiles: [q(0.5), q(0.9), q(0.99)],
+            zero_fraction: infl.iter().filter(|&&x| x == 0.0).count() as f64 / infl.len() as f64,
+            spearman_js: stats::spearman(&js, &infl),
+            spearman_w2: stats::spearman(&w2, &infl),
+            top_threshold,
+            top_frames: pos_js.len(),
+            auc_js: stats::roc_auc(&pos_js, &neg_js),
+            auc_w2: stats::roc_auc(&pos_w2, &neg_w2),
+        });
+    }
+    Some(t)
 }

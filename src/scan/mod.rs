@@ -404,7 +404,7 @@ pub fn finish(
     let selections = sample(&scored, &specs, opts);
     lap("sample", t);
     let t = Instant::now();
-    let f = statistics(part, &scored, specs, selections, opts);
+    let f = statistics(&scored, specs, selections, opts);
     lap("statistics", t);
     let t = Instant::now();
     write_frames(dir, part)?;

@@ -21,7 +21,7 @@ use crate::pairs::{frame_groups, read_frame_group};
 use crate::sample::has_next;
 use crate::{Error, Result};
 
-use super::groundtruth::{self, GroundTruth, Mode};
+use super::groundtruth::{self, FrameTruth, GroundTruth};
 use super::read::{InputRead, Outcome};
 use super::score::score_pairs;
 use super::{Progress, make_bins};
@@ -34,25 +34,8 @@ pub struct Scored {
     pub eligible: Vec<bool>,
     /// The pair's data-quality flags (under the default bounds).
     pub flags: Vec<Flag>,
-}
-
-/// Scores of ground-truth frames (synthetic recordings only), by the follower's mode over the
-/// future window.
-#[derive(Debug, Clone, Default)]
-pub struct Labels {
-    pub js_reacting: Vec<f64>,
-    pub js_drifting: Vec<f64>,
-    pub w2_reacting: Vec<f64>,
-    pub w2_drifting: Vec<f64>,
-}
-
-impl Labels {
-    fn extend(&mut self, o: &Labels) {
-        self.js_reacting.extend_from_slice(&o.js_reacting);
-        self.js_drifting.extend_from_slice(&o.js_drifting);
-        self.w2_reacting.extend_from_slice(&o.w2_reacting);
-        self.w2_drifting.extend_from_slice(&o.w2_drifting);
-    }
+    /// Ground truth of each scored frame (synthetic recordings only; empty otherwise).
+    pub truth: Vec<FrameTruth>,
 }
 
 /// One input of a partial.
@@ -63,7 +46,6 @@ pub struct InputPart {
     pub group: Option<(usize, usize)>,
     /// Its pairs, in frame-table order.
     pub scored: Vec<Scored>,
-    pub labels: Labels,
 }
 
 /// The mergeable result of scoring some inputs of a scan.
@@ -97,15 +79,6 @@ impl Partial {
                 Outcome::Failed(_) => (0, 0),
             })
             .fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
-    }
-
-    /// Ground-truth labels of all inputs, in input order.
-    pub fn labels(&self) -> Labels {
-        let mut l = Labels::default();
-        for i in &self.inputs {
-            l.extend(&i.labels);
-        }
-        l
     }
 }
 
@@ -143,7 +116,6 @@ pub fn summarise(
             read,
             group: None,
             scored: Vec::new(),
-            labels: Labels::default(),
         };
         if part.read.pairs() > 0 {
             let pairs = read_frame_group(frames, gi)?;
@@ -158,22 +130,14 @@ pub fn summarise(
                         .transpose()?;
                     gt_cache.insert(p.source.clone(), gt);
                 }
-                let gt = gt_cache[&p.source].as_ref();
-                if let Some(gt) = gt {
-                    for (k, &i) in s.sample.iter().enumerate() {
-                        let (js, w2) = match gt.future_mode(p, i, spec.future) {
-                            Some(Mode::Reacting) => {
-                                (&mut part.labels.js_reacting, &mut part.labels.w2_reacting)
-                            }
-                            Some(Mode::Drifting) => {
-                                (&mut part.labels.js_drifting, &mut part.labels.w2_drifting)
-                            }
-                            _ => continue,
-                        };
-                        js.push(s.js[k]);
-                        w2.push(s.w2[k]);
-                    }
-                }
+                let truth = match gt_cache[&p.source].as_ref() {
+                    Some(gt) => s
+                        .sample
+                        .iter()
+                        .map(|&i| gt.frame(p, i, spec.future))
+                        .collect(),
+                    None => Vec::new(),
+                };
                 let eligible = s
                     .sample
                     .iter()
@@ -183,6 +147,7 @@ pub fn summarise(
                     scores: s,
                     eligible,
                     flags: quality::flags(p, &quality::Bounds::default()),
+                    truth,
                 });
             }
             part.group = Some((0, gi));

@@ -9,8 +9,8 @@
 //!
 //! **A partial directory** (`schemas/partial.md`) holds `frames.parquet` (the shard's pairs,
 //! one row group per input with pairs, the frame-table schema), `scores.parquet` (the scores
-//! table plus each frame's sample index and whether it may enter a subset), `labels.parquet`
-//! (scores of ground-truth frames of synthetic recordings), `model.json` (the model it was
+//! table plus each frame's sample index, whether it may enter a subset and, for synthetic
+//! recordings, its ground truth), `model.json` (the model it was
 //! scored under) and `partial.json` (the manifest: shard, the run's input list digest, the
 //! settings the later stages need, what reading each input gave, each pair's data-quality
 //! flags and the histogram counts). Numbers are written so that they parse back to the same
@@ -40,7 +40,8 @@ use crate::pairs::{ExtractOptions, SourceSummary, frame_groups};
 use crate::sample::Per;
 use crate::{Error, Result};
 
-use super::partial::{InputPart, Labels, Partial, Scored};
+use super::groundtruth::{FrameTruth, Mode};
+use super::partial::{InputPart, Partial, Scored};
 use super::read::{InputRead, Outcome};
 use super::{
     BinOptions, By, ModelSource, Progress, ReviewChoice, ScanOptions, ScanReport, check_fractions,
@@ -48,7 +49,7 @@ use super::{
 };
 
 /// The format of a partial directory's manifest.
-pub const FORMAT: &str = "cf-scan-partial/1";
+pub const FORMAT: &str = "cf-scan-partial/2";
 /// The manifest's file name in a partial directory.
 pub const MANIFEST: &str = "partial.json";
 /// What `{shard}` in an output path is replaced with: the shard's index.
@@ -343,16 +344,29 @@ fn partial_scores_schema() -> SchemaRef {
         Field::new("w2", DataType::Float64, false),
         Field::new("sample", DataType::UInt64, false),
         Field::new("eligible", DataType::Boolean, false),
+        Field::new("truth_mode", DataType::Utf8, true),
+        Field::new("influence", DataType::Float64, true),
     ]))
 }
 
-fn labels_schema() -> SchemaRef {
-    Arc::new(Schema::new(vec![
-        Field::new("input", DataType::UInt64, false),
-        Field::new("reacting", DataType::Boolean, false),
-        Field::new("js", DataType::Float64, false),
-        Field::new("w2", DataType::Float64, false),
-    ]))
+/// The ground-truth mode of a scored frame as the partial writes it.
+fn mode_name(m: Option<Mode>) -> &'static str {
+    match m {
+        Some(Mode::Reacting) => "reacting",
+        Some(Mode::Drifting) => "drifting",
+        Some(Mode::Other) => "other",
+        None => "mixed",
+    }
+}
+
+fn mode_of(name: &str) -> Option<Option<Mode>> {
+    Some(match name {
+        "reacting" => Some(Mode::Reacting),
+        "drifting" => Some(Mode::Drifting),
+        "other" => Some(Mode::Other),
+        "mixed" => None,
+        _ => return None,
+    })
 }
 
 fn write_partial(
@@ -363,7 +377,6 @@ fn write_partial(
 ) -> Result<ShardReport> {
     let schema = partial_scores_schema();
     let mut sw = BatchWriter::create(dir.join("scores.parquet"), schema.clone())?;
-    let mut lw = BatchWriter::create(dir.join("labels.parquet"), labels_schema())?;
     let (mut pairs, mut frames) = (0, 0);
     let mut failed = Vec::new();
     for input in &part.inputs {
@@ -431,6 +444,13 @@ fn write_partial(
                         .iter()
                         .flat_map(|s| s.eligible.iter().map(|&e| Some(e))),
                 )),
+                // Ground truth: null for every frame of a pair without any.
+                Arc::new(StringArray::from_iter(input.scored.iter().flat_map(|s| {
+                    (0..s.scores.frame.len()).map(|k| s.truth.get(k).map(|t| mode_name(t.mode)))
+                }))),
+                Arc::new(Float64Array::from_iter(input.scored.iter().flat_map(|s| {
+                    (0..s.scores.frame.len()).map(|k| s.truth.get(k).map(|t| t.influence))
+                }))),
             ];
             let batch = RecordBatch::try_new(schema.clone(), cols)
                 .map_err(|e| Error::output(dir.join("scores.parquet"), e))?;
@@ -438,34 +458,8 @@ fn write_partial(
             pairs += input.scored.len();
             frames += batch.num_rows();
         }
-        let l = &input.labels;
-        let n = l.js_reacting.len() + l.js_drifting.len();
-        if n > 0 {
-            let batch = RecordBatch::try_new(
-                labels_schema(),
-                vec![
-                    Arc::new(UInt64Array::from_iter_values(std::iter::repeat_n(
-                        input.read.index as u64,
-                        n,
-                    ))),
-                    Arc::new(BooleanArray::from_iter(
-                        std::iter::repeat_n(Some(true), l.js_reacting.len())
-                            .chain(std::iter::repeat_n(Some(false), l.js_drifting.len())),
-                    )),
-                    Arc::new(Float64Array::from_iter_values(
-                        l.js_reacting.iter().chain(&l.js_drifting).copied(),
-                    )),
-                    Arc::new(Float64Array::from_iter_values(
-                        l.w2_reacting.iter().chain(&l.w2_drifting).copied(),
-                    )),
-                ],
-            )
-            .map_err(|e| Error::output(dir.join("labels.parquet"), e))?;
-            lw.write(&batch)?;
-        }
     }
     sw.finish()?;
-    lw.finish()?;
     let mp = dir.join(MANIFEST);
     let (f, mut h) = AtomicFile::create(&mp)?;
     serde_json::to_writer_pretty(&mut h, &manifest).map_err(|e| Error::output(&mp, e))?;
@@ -530,6 +524,9 @@ fn histograms(m: &Manifest, model: &GmrModel, mp: &Path) -> Result<HistogramSet>
     Ok(hist)
 }
 
+/// One row of a partial's scores: pair id, frame, t_s, js, w2, sample, eligible, ground truth.
+type PartialRow = (String, i64, f64, f64, f64, usize, bool, Option<FrameTruth>);
+
 /// Reads one partial directory back: its manifest and its partial.
 fn read_partial(dir: &Path, model: &GmrModel) -> Result<(Manifest, Partial)> {
     let mp = dir.join(MANIFEST);
@@ -553,7 +550,7 @@ fn read_partial(dir: &Path, model: &GmrModel) -> Result<(Manifest, Partial)> {
         return Err(Error::input(&mp, "inputs not in increasing order"));
     }
     let sp = dir.join("scores.parquet");
-    let mut rows: Vec<(String, i64, f64, f64, f64, usize, bool)> = Vec::new();
+    let mut rows: Vec<PartialRow> = Vec::new();
     for b in read_batches(&sp)? {
         let id = column::<StringArray>(&b, "pair_id", &sp)?;
         let frame = column::<Int64Array>(&b, "frame", &sp)?;
@@ -562,11 +559,28 @@ fn read_partial(dir: &Path, model: &GmrModel) -> Result<(Manifest, Partial)> {
         let w2 = column::<Float64Array>(&b, "w2", &sp)?;
         let sample = column::<UInt64Array>(&b, "sample", &sp)?;
         let el = column::<BooleanArray>(&b, "eligible", &sp)?;
+        let tm = column::<StringArray>(&b, "truth_mode", &sp)?;
+        let ti = column::<Float64Array>(&b, "influence", &sp)?;
         let cols: [&dyn Array; 7] = [id, frame, t, js, w2, sample, el];
         if cols.iter().any(|c| c.null_count() > 0) {
             return Err(Error::input(&sp, "null values in a partial's scores"));
         }
         for i in 0..b.num_rows() {
+            let truth = match (tm.is_valid(i), ti.is_valid(i)) {
+                (false, false) => None,
+                (true, true) => Some(FrameTruth {
+                    mode: mode_of(tm.value(i)).ok_or_else(|| {
+                        Error::input(&sp, format!("unknown ground-truth mode `{}`", tm.value(i)))
+                    })?,
+                    influence: ti.value(i),
+                }),
+                _ => {
+                    return Err(Error::input(
+                        &sp,
+                        "a frame with a ground-truth mode but no influence, or the reverse",
+                    ));
+                }
+            };
             rows.push((
                 id.value(i).to_string(),
                 frame.value(i),
@@ -575,29 +589,8 @@ fn read_partial(dir: &Path, model: &GmrModel) -> Result<(Manifest, Partial)> {
                 w2.value(i),
                 sample.value(i) as usize,
                 el.value(i),
+                truth,
             ));
-        }
-    }
-    let lp = dir.join("labels.parquet");
-    let mut labels: BTreeMap<usize, Labels> = BTreeMap::new();
-    for b in read_batches(&lp)? {
-        let input = column::<UInt64Array>(&b, "input", &lp)?;
-        let reacting = column::<BooleanArray>(&b, "reacting", &lp)?;
-        let js = column::<Float64Array>(&b, "js", &lp)?;
-        let w2 = column::<Float64Array>(&b, "w2", &lp)?;
-        let cols: [&dyn Array; 4] = [input, reacting, js, w2];
-        if cols.iter().any(|c| c.null_count() > 0) {
-            return Err(Error::input(&lp, "null values in a partial's labels"));
-        }
-        for i in 0..b.num_rows() {
-            let l = labels.entry(input.value(i) as usize).or_default();
-            if reacting.value(i) {
-                l.js_reacting.push(js.value(i));
-                l.w2_reacting.push(w2.value(i));
-            } else {
-                l.js_drifting.push(js.value(i));
-                l.w2_drifting.push(w2.value(i));
-            }
         }
     }
     let want: usize = m
@@ -645,7 +638,8 @@ fn read_partial(dir: &Path, model: &GmrModel) -> Result<(Manifest, Partial)> {
                 cond: Vec::new(),
             };
             let mut eligible = Vec::with_capacity(p.frames);
-            for (id, frame, t, js, w2, sample, el) in rows.by_ref().take(p.frames) {
+            let mut truth = Vec::new();
+            for (id, frame, t, js, w2, sample, el, tr) in rows.by_ref().take(p.frames) {
                 if id != p.id {
                     return Err(Error::input(
                         &sp,
@@ -664,11 +658,19 @@ fn read_partial(dir: &Path, model: &GmrModel) -> Result<(Manifest, Partial)> {
                 s.w2.push(w2);
                 s.sample.push(sample);
                 eligible.push(el);
+                truth.extend(tr);
+            }
+            if !truth.is_empty() && truth.len() != s.frame.len() {
+                return Err(Error::input(
+                    &sp,
+                    format!("pair `{}`: ground truth for some of its frames only", p.id),
+                ));
             }
             scored.push(Scored {
                 scores: s,
                 eligible,
                 flags: p.flags.clone(),
+                truth,
             });
         }
         inputs.push(InputPart {
@@ -679,14 +681,7 @@ fn read_partial(dir: &Path, model: &GmrModel) -> Result<(Manifest, Partial)> {
             },
             group: e.row_group.map(|g| (0, g)),
             scored,
-            labels: labels.remove(&e.index).unwrap_or_default(),
         });
-    }
-    if let Some(i) = labels.keys().next() {
-        return Err(Error::input(
-            &lp,
-            format!("labels of input {i}, which the partial does not hold"),
-        ));
     }
     let frames = dir.join("frames.parquet");
     let groups: Vec<usize> = m.inputs.iter().filter_map(|e| e.row_group).collect();

@@ -83,23 +83,48 @@ fn frac_at_least(v: &[f64], th: f64) -> f64 {
 }
 
 fn auc(f: &Findings) -> Value {
-    let l = &f.labels;
-    if l.js_reacting.is_empty() && l.js_drifting.is_empty() {
+    let Some(t) = &f.truth else {
+        return Value::Null;
+    };
+    if t.js_reacting.is_empty() && t.js_drifting.is_empty() {
         return Value::Null;
     }
     json!({
         "what": "how well each score separates ground-truth reacting frames (positive) from drifting frames, by the follower's mode over the future window",
-        "reacting_frames": l.js_reacting.len(),
-        "drifting_frames": l.js_drifting.len(),
-        "js": stats::roc_auc(&l.js_reacting, &l.js_drifting),
-        "w2": stats::roc_auc(&l.w2_reacting, &l.w2_drifting),
+        "reacting_frames": t.js_reacting.len(),
+        "drifting_frames": t.js_drifting.len(),
+        "js": stats::roc_auc(&t.js_reacting, &t.js_drifting),
+        "w2": stats::roc_auc(&t.w2_reacting, &t.w2_drifting),
+    })
+}
+
+fn influence_json(f: &Findings) -> Value {
+    let Some(t) = &f.truth else {
+        return Value::Null;
+    };
+    let Some(i) = &t.influence else {
+        return Value::Null;
+    };
+    json!({
+        "what": "the scores against the generator's counterfactual influence of the leader on the follower's next 0.6 s (schemas/groundtruth.md)",
+        "frames": i.frames,
+        "influence_m_s2": {"mean": i.mean, "p50": i.quantiles[0], "p90": i.quantiles[1], "p99": i.quantiles[2], "zero_fraction": i.zero_fraction},
+        "spearman_js": i.spearman_js,
+        "spearman_w2": i.spearman_w2,
+        "top_percent": 100.0 * super::findings::TOP_INFLUENCE,
+        "top_threshold_m_s2": i.top_threshold,
+        "top_frames": i.top_frames,
+        "auc_top_js": i.auc_js,
+        "auc_top_w2": i.auc_w2,
+        "eligible_mean_influence_m_s2": t.eligible_influence,
     })
 }
 
 fn subsets_json(f: &Findings, rows: &[usize], opts: &ScanOptions) -> Vec<Value> {
     let mut out = Vec::new();
-    for ((sp, n), sel) in f.specs.iter().zip(rows).zip(&f.selections) {
+    for (k, ((sp, n), sel)) in f.specs.iter().zip(rows).zip(&f.selections).enumerate() {
         let ths: Vec<f64> = sel.iter().filter_map(|s| s.threshold).collect();
+        let infl = f.truth.as_ref().map(|t| t.subset_influence[k]);
         out.push(json!({
             "file": format!("subsets/{}.parquet", sp.stem()),
             "kind": sp.kind,
@@ -115,6 +140,7 @@ fn subsets_json(f: &Findings, rows: &[usize], opts: &ScanOptions) -> Vec<Value> 
                     json!({"per_pair_min": t.first(), "per_pair_median": stats::quantile_sorted(&t, 0.5), "per_pair_max": t.last()})
                 }
             },
+            "mean_influence_m_s2": infl,
         }));
     }
     out
@@ -249,6 +275,7 @@ pub fn summary_json(
             "subsets": subsets_json(f, subset_rows, opts),
         },
         "groundtruth_auc": auc(f),
+        "groundtruth_influence": influence_json(f),
         "quality": quality_json(&scored),
         "review": {
             "pairs": f.review.len(),
@@ -443,8 +470,12 @@ fn subsets_text(s: &Value, t: &mut String) {
             } else {
                 format!(", threshold {:.4}", f(th))
             };
+            let infl = match x["mean_influence_m_s2"].as_f64() {
+                Some(m) => format!(", mean influence {m:.3} m/s²"),
+                None => String::new(),
+            };
             t.push_str(&format!(
-                "  {:<36} {:>8} rows{ths}\n",
+                "  {:<36} {:>8} rows{ths}{infl}\n",
                 x["file"].as_str().unwrap_or(""),
                 x["rows"]
             ));
@@ -463,6 +494,18 @@ fn tail_text(s: &Value, t: &mut String) {
             f(&a["w2"]),
             a["reacting_frames"],
             a["drifting_frames"]
+        ));
+    }
+    if !s["groundtruth_influence"].is_null() {
+        let g = &s["groundtruth_influence"];
+        t.push_str(&format!(
+            "ground truth: js and w2 against the leader's influence ({} frames): Spearman {:.3}, {:.3}; ROC AUC top {}% influence vs rest {:.3}, {:.3}\n",
+            g["frames"],
+            f(&g["spearman_js"]),
+            f(&g["spearman_w2"]),
+            g["top_percent"],
+            f(&g["auc_top_js"]),
+            f(&g["auc_top_w2"]),
         ));
     }
     if let Some(st) = s["stages_seconds"].as_object() {

@@ -14,12 +14,13 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use arrow::array::{ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray};
+use arrow::array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
 
 use crate::ingest::highd::{RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS};
 use crate::io::{AtomicFile, BatchWriter};
 use crate::{Error, Result};
+pub use sim::Interaction;
 use sim::{Carriageway, DT, Geometry, Scenario};
 use tracks::Tracker;
 
@@ -34,6 +35,8 @@ pub struct SynthOptions {
     pub seed: u64,
     /// Lanes per carriageway.
     pub lanes: usize,
+    /// How drivers respond to their leaders: the normal world or a control.
+    pub interaction: Interaction,
 }
 
 impl Default for SynthOptions {
@@ -43,6 +46,7 @@ impl Default for SynthOptions {
             minutes: 15.0,
             seed: 1,
             lanes: 3,
+            interaction: Interaction::Normal,
         }
     }
 }
@@ -77,6 +81,8 @@ pub fn groundtruth_schema() -> SchemaRef {
         Field::new("v", DataType::Float64, false),
         Field::new("a", DataType::Float64, false),
         Field::new("lane", DataType::Int64, false),
+        Field::new("influence", DataType::Float64, false),
+        Field::new("emergency", DataType::Boolean, false),
     ]))
 }
 
@@ -90,6 +96,8 @@ struct Truth {
     v: Vec<f64>,
     a: Vec<f64>,
     lane: Vec<i64>,
+    influence: Vec<f64>,
+    emergency: Vec<bool>,
 }
 
 #[derive(Debug, Clone)]
@@ -182,14 +190,18 @@ fn recording(out_dir: &Path, r: usize, opts: &SynthOptions) -> Result<SynthRecor
         inflow_congested: 0.28,
         wave_period: 60.0,
     };
-    let (s1, s2) = if r % 2 == 1 {
+    let (s1, s2) = if opts.interaction == Interaction::None {
+        // Congestion waves are made by drivers responding to their leaders.
+        (free.clone(), free)
+    } else if r % 2 == 1 {
         (congested, free)
     } else {
         (free, congested)
     };
+    let w = opts.interaction;
     let mut roads = [
-        (1i64, Carriageway::new(geo, s1, seed ^ 0x1111)),
-        (2i64, Carriageway::new(geo, s2, seed ^ 0x2222)),
+        (1i64, Carriageway::new(geo, s1, w, seed ^ 0x1111)),
+        (2i64, Carriageway::new(geo, s2, w, seed ^ 0x2222)),
     ];
     for (_, c) in &mut roads {
         c.warm_up(420.0);
@@ -358,6 +370,8 @@ fn write_groundtruth(gt_path: &Path, r: usize, truth: Truth) -> Result<()> {
             Arc::new(Float64Array::from(truth.v)),
             Arc::new(Float64Array::from(truth.a)),
             Arc::new(Int64Array::from(truth.lane)),
+            Arc::new(Float64Array::from(truth.influence)),
+            Arc::new(BooleanArray::from(truth.emergency)),
         ],
     )
     .map_err(|e| Error::output(gt_path, e))?;

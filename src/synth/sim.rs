@@ -39,6 +39,44 @@ impl Mode {
     }
 }
 
+/// How the drivers of a world respond to their leaders: the normal world and two controls.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Interaction {
+    /// Drivers switch between reacting (IDM) and drifting spells at random (the normal world).
+    #[default]
+    Normal,
+    /// The null control: every driver drifts at its lane's pace, never forced to react, without
+    /// lane changes, spontaneous braking or congestion; the leader never enters a driver's
+    /// acceleration (except the emergency rule below 1 m of gap, counted in the ground truth).
+    None,
+    /// The strong control: every driver reacts to its leader all the time (no drifting spells).
+    Strong,
+}
+
+impl Interaction {
+    /// A drifting driver's pull towards its drift speed (1/s) and acceleration noise
+    /// (m/s² per √s). The null world's drivers hold their pace more tightly, so that gaps, which
+    /// nobody corrects there, stay car-following gaps over the road (their spread grows by
+    /// about 4 m a minute instead of 40).
+    fn drift(self) -> (f64, f64) {
+        match self {
+            Interaction::None => (0.4, 0.05),
+            _ => (0.08, 0.12),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Interaction::Normal => "normal",
+            Interaction::None => "none",
+            Interaction::Strong => "strong",
+        }
+    }
+}
+
+/// Horizon of the counterfactual influence, s: the study's future window (3 samples at 5 Hz).
+pub const INFLUENCE_HORIZON_S: f64 = 0.6;
+
 /// A driver-vehicle unit.
 #[derive(Debug, Clone)]
 pub struct Vehicle {
@@ -79,6 +117,11 @@ pub struct Vehicle {
     pub lane_changes: u32,
     /// Leader key and gap at the last step (dynamic leader, visible or not).
     pub leader: Option<(usize, f64)>,
+    /// Desired speed used in the last step (its own, or the bottleneck's when lower), m/s.
+    v0_used: f64,
+    /// Whether the emergency rule (gap below 1 m: −9 m/s²) or the no-overlap clamp acted on
+    /// the last step.
+    pub emergency: bool,
 }
 
 /// Traffic state over time for one carriageway.
@@ -113,6 +156,7 @@ pub struct Geometry {
 pub struct Carriageway {
     pub geo: Geometry,
     pub scenario: Scenario,
+    pub interaction: Interaction,
     pub vehicles: Vec<Vehicle>,
     rng: Xoshiro256PlusPlus,
     next_key: usize,
@@ -135,12 +179,125 @@ fn idm(v: f64, v0: f64, gap: Option<(f64, f64)>, t: f64, s0: f64, a: f64, b: f64
     }
 }
 
+/// The null world's common pace per lane (rightmost first), m/s.
+const NULL_LANE_SPEED: [f64; 4] = [25.0, 28.0, 31.0, 33.0];
+
+/// The deterministic part of a drifting driver's acceleration change over one step: an
+/// Ornstein-Uhlenbeck pull towards holding its drift speed (capped by the desired speed).
+/// `gain` (1/s) is [`Interaction::drift`]'s.
+fn drift_pull(drift_a: f64, drift_v: f64, v0: f64, v: f64, gain: f64) -> f64 {
+    let target = (gain * (drift_v.min(v0) - v)).clamp(-0.4, 0.4);
+    (target - drift_a) / 2.5 * DT
+}
+
+/// The acceleration applied: a running hard-braking manoeuvre caps it (and runs down), a gap
+/// below 1 m is an emergency stop, and the vehicle's limits bound it.
+fn finish_accel(a: f64, brake_left: &mut f64, brake_a: f64, gd: Option<(f64, f64)>) -> f64 {
+    let mut a = a;
+    if *brake_left > 0.0 {
+        *brake_left -= DT;
+        a = a.min(brake_a);
+    }
+    if gd.is_some_and(|(g, _)| g < 1.0) {
+        a = -9.0;
+    }
+    a.clamp(-9.0, 3.0)
+}
+
+impl Vehicle {
+    /// This driver's IDM response to `gd` = (gap m, closing speed m/s) under desired speed `v0`.
+    fn idm(&self, v0: f64, gd: Option<(f64, f64)>) -> f64 {
+        idm(self.v, v0, gd, self.t_headway, self.s0, self.a_max, self.b)
+    }
+
+    /// Whether the situation forces a drifting driver to react (never in the null world): a gap
+    /// below `s0 + 0.6 v T`, a time to collision below 6 s, or an IDM response below −1 m/s².
+    fn forced(&self, world: Interaction, gd: Option<(f64, f64)>, a_idm: f64) -> bool {
+        let ttc = gd.and_then(|(g, dv)| (dv > 0.0).then(|| g / dv));
+        world != Interaction::None
+            && (gd.is_some_and(|(g, _)| g < self.s0 + 0.6 * self.v * self.t_headway)
+                || ttc.is_some_and(|x| x < 6.0)
+                || a_idm < -1.0)
+    }
+
+    /// The leader that tells nothing beyond this driver's own state: one at its own speed
+    /// (closing speed 0) at the gap where its IDM response equals its current acceleration, as
+    /// (gap m, speed m/s); `None` (no leader) where no gap gives that much acceleration.
+    fn neutral_leader(&self) -> Option<(f64, f64)> {
+        let v0 = self.v0_used;
+        let free = self.idm(v0, None);
+        let push = (free - self.a) / self.a_max;
+        (push > 1e-9).then(|| {
+            let s_star = Idm::new([v0, self.s0, self.t_headway, self.a_max, self.b])
+                .desired_gap(self.v, 0.0);
+            (s_star / push.sqrt(), self.v)
+        })
+    }
+
+    /// The accelerations (m/s², one per step) of this driver's deterministic model over the
+    /// next [`INFLUENCE_HORIZON_S`], behind a leader at (gap m, speed m/s) now that holds its
+    /// speed (`None`: no leader). Deterministic: no noise, no random mode switches or braking
+    /// onsets, the desired speed of the last step; forced reactions, running braking manoeuvres
+    /// and the emergency rule act as in [`Carriageway::step`].
+    fn rollout(&self, world: Interaction, leader: Option<(f64, f64)>) -> [f64; INFLUENCE_STEPS] {
+        let mut me = self.clone();
+        let v0 = self.v0_used;
+        let mut out = [0.0; INFLUENCE_STEPS];
+        let mut lead = leader;
+        for a_out in &mut out {
+            let gd = lead.map(|(g, vl)| (g, me.v - vl));
+            let a_idm = me.idm(v0, gd);
+            if me.drifting && me.forced(world, gd, a_idm) {
+                me.drifting = false;
+            }
+            let a = if me.drifting {
+                me.drift_a += drift_pull(me.drift_a, me.drift_v, v0, me.v, world.drift().0);
+                me.drift_a
+            } else {
+                a_idm
+            };
+            let a = finish_accel(a, &mut me.brake_left, me.brake_a, gd);
+            let v_new = (me.v + a * DT).max(0.0);
+            *a_out = (v_new - me.v) / DT;
+            if let Some((g, vl)) = &mut lead {
+                *g += (*vl - 0.5 * (me.v + v_new)) * DT;
+            }
+            me.v = v_new;
+        }
+        out
+    }
+}
+
+/// Steps of the counterfactual influence's horizon.
+const INFLUENCE_STEPS: usize = 15;
+const _: () = assert!((INFLUENCE_STEPS as f64 * DT - INFLUENCE_HORIZON_S).abs() < 1e-9);
+
 impl Carriageway {
-    pub fn new(geo: Geometry, scenario: Scenario, seed: u64) -> Self {
+    /// The leader's influence on vehicle `i`'s next [`INFLUENCE_HORIZON_S`], m/s²: the RMS over
+    /// that horizon of the difference between its deterministic driver-model accelerations
+    /// behind its actual leader (vehicle `leader`, holding its speed) and behind the neutral
+    /// leader, which says nothing beyond the driver's own state (`schemas/groundtruth.md`).
+    /// 0 without a leader.
+    pub fn influence(&self, i: usize, leader: Option<usize>) -> f64 {
+        let me = &self.vehicles[i];
+        let Some(j) = leader else { return 0.0 };
+        let l = &self.vehicles[j];
+        let actual = me.rollout(self.interaction, Some((l.s - l.length - me.s, l.v)));
+        let neutral = me.rollout(self.interaction, me.neutral_leader());
+        let ss: f64 = actual
+            .iter()
+            .zip(&neutral)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum();
+        (ss / INFLUENCE_STEPS as f64).sqrt()
+    }
+
+    pub fn new(geo: Geometry, scenario: Scenario, interaction: Interaction, seed: u64) -> Self {
         let lanes = geo.lanes;
         Carriageway {
             geo,
             scenario,
+            interaction,
             vehicles: Vec::new(),
             rng: Xoshiro256PlusPlus::seed_from_u64(seed),
             next_key: 0,
@@ -173,6 +330,14 @@ impl Carriageway {
         let key = self.next_key;
         self.next_key += 1;
         let drifting = r.random_bool(0.4);
+        let t_headway = r.random_range(0.7..1.3);
+        // The null world's drivers all hold their lane's pace (their own desired speeds differ
+        // by several m/s, which would close every gap within a minute).
+        let (v0, drifting) = match self.interaction {
+            Interaction::Normal => (v0, drifting),
+            Interaction::Strong => (v0, false),
+            Interaction::None => (NULL_LANE_SPEED[lane.min(3)], true),
+        };
         Vehicle {
             key,
             truck,
@@ -184,7 +349,7 @@ impl Carriageway {
             lane,
             lat: lane as f64,
             v0,
-            t_headway: r.random_range(0.7..1.3),
+            t_headway,
             s0: r.random_range(1.5..2.5),
             a_max,
             b: r.random_range(1.5..2.5),
@@ -200,6 +365,8 @@ impl Carriageway {
             lc_cooldown: 5.0,
             lane_changes: 0,
             leader: None,
+            v0_used: v0,
+            emergency: false,
         }
     }
 
@@ -254,34 +421,38 @@ impl Carriageway {
             let z1 = self.normal();
             let u: f64 = self.rng.random();
             let u2: f64 = self.rng.random();
+            let world = self.interaction;
             let me = &mut self.vehicles[i];
             me.leader = gap.map(|(g, _, k)| (k, g));
             let v0 = match zone_v {
                 Some(zv) if me.s > self.geo.zone_start => me.v0.min(zv),
                 _ => me.v0,
             };
+            me.v0_used = v0;
             let gd = gap.map(|(g, dv, _)| (g, dv));
-            let a_idm = idm(me.v, v0, gd, me.t_headway, me.s0, me.a_max, me.b);
+            let a_idm = me.idm(v0, gd);
             let interacting =
                 gd.is_some_and(|(g, _)| g < 3.0 * (me.s0 + me.v * me.t_headway) + 10.0);
             let ttc = gd.and_then(|(g, dv)| (dv > 0.0).then(|| g / dv));
             me.mode_time += DT;
-            // Spontaneous hard braking (the leaders that brake now and then).
-            if me.brake_left <= 0.0 && me.v > 8.0 && u < DT / 240.0 {
+            // Spontaneous hard braking (the leaders that brake now and then); none in the null
+            // world, whose followers could not avoid them.
+            if world != Interaction::None && me.brake_left <= 0.0 && me.v > 8.0 && u < DT / 240.0 {
                 me.brake_left = 1.0 + 1.5 * u2;
                 me.brake_a = -(3.5 + 2.5 * u2);
             }
             // Mode switches of the driver model.
-            let forced = gd.is_some_and(|(g, _)| g < me.s0 + 0.6 * me.v * me.t_headway)
-                || ttc.is_some_and(|x| x < 6.0)
-                || a_idm < -1.0;
             if me.drifting {
-                if forced || (me.mode_time > 3.0 && u < DT / 12.0) {
+                // The null world's drivers drift for good.
+                if world != Interaction::None
+                    && (me.forced(world, gd, a_idm) || (me.mode_time > 3.0 && u < DT / 12.0))
+                {
                     me.drifting = false;
                     me.mode_time = 0.0;
                 }
-            } else if me.mode_time > 4.0
-                && !forced
+            } else if world == Interaction::Normal
+                && me.mode_time > 4.0
+                && !me.forced(world, gd, a_idm)
                 && a_idm > -0.3
                 && ttc.is_none_or(|x| x > 12.0)
                 && u < DT / 9.0
@@ -291,17 +462,15 @@ impl Carriageway {
                 me.drift_v = me.v.max(3.0);
                 me.drift_a = me.a.clamp(-0.3, 0.3);
             }
-            let mut a = if me.drifting {
-                // Own pace: an Ornstein-Uhlenbeck acceleration around holding the drift speed.
-                let target = (0.08 * (me.drift_v.min(v0) - me.v)).clamp(-0.4, 0.4);
-                me.drift_a += (target - me.drift_a) / 2.5 * DT + 0.12 * DT.sqrt() * z1;
+            let a = if me.drifting {
+                let (gain, noise) = world.drift();
+                me.drift_a +=
+                    drift_pull(me.drift_a, me.drift_v, v0, me.v, gain) + noise * DT.sqrt() * z1;
                 me.drift_a
             } else {
                 a_idm + 0.04 * z1
             };
             if me.brake_left > 0.0 {
-                me.brake_left -= DT;
-                a = a.min(me.brake_a);
                 me.mode = Mode::Braking;
             } else if !interacting {
                 me.mode = Mode::Free;
@@ -310,10 +479,8 @@ impl Carriageway {
             } else {
                 me.mode = Mode::Reacting;
             }
-            if gd.is_some_and(|(g, _)| g < 1.0) {
-                a = -9.0;
-            }
-            accel.push(a.clamp(-9.0, 3.0));
+            me.emergency = gd.is_some_and(|(g, _)| g < 1.0);
+            accel.push(finish_accel(a, &mut me.brake_left, me.brake_a, gd));
         }
         for (i, &a) in accel.iter().enumerate() {
             let me = &mut self.vehicles[i];
@@ -333,10 +500,14 @@ impl Carriageway {
                     let f = &mut self.vehicles[fi];
                     f.s = limit;
                     f.v = f.v.min(vl);
+                    f.emergency = true;
                 }
             }
         }
-        self.lane_changes();
+        // The null world has no lane changes: they are a response to the leader.
+        if self.interaction != Interaction::None {
+            self.lane_changes();
+        }
         self.vehicles.retain(|v| v.s - v.length < self.geo.road_len);
         self.resort();
     }
@@ -368,12 +539,20 @@ impl Carriageway {
                 ),
                 None => (f64::INFINITY, v.v0),
             };
-            let v_in = v.v0.min(v_lead + 2.0).min(0.9 * v.v0);
+            let v_in = if self.interaction == Interaction::None {
+                v.v0
+            } else {
+                v.v0.min(v_lead + 2.0).min(0.9 * v.v0)
+            };
             let need = v.s0 + v_in * v.t_headway + 2.0;
             if space >= need {
                 v.v = v_in.min(((space - v.s0) / v.t_headway.max(0.5)).max(0.0));
                 v.s = 0.0_f64.min(space - need);
-                v.drift_v = v.v;
+                v.drift_v = if self.interaction == Interaction::None {
+                    v.v0
+                } else {
+                    v.v
+                };
                 self.vehicles.push(v);
                 let u: f64 = self.rng.random();
                 self.next_arrival[lane] = t + (-u.max(1e-12).ln()) / rate.max(1e-6);

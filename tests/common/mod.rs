@@ -20,6 +20,7 @@ pub fn synth_dir(dir: &Path, minutes: f64, seed: u64) -> PathBuf {
         minutes,
         seed,
         lanes: 3,
+        ..Default::default()
     };
     cf_scan::synth::generate(&data, &opts, |_| {}).expect("synth");
     data
