@@ -259,7 +259,6 @@ fn shards_into_one_directory_never_mix() {
         common::listing(&out),
         [
             "frames.parquet",
-            "labels.parquet",
             "model.json",
             "partial.json",
             "scores.parquet"

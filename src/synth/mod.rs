@@ -193,6 +193,15 @@ fn recording(out_dir: &Path, r: usize, opts: &SynthOptions) -> Result<SynthRecor
     let (s1, s2) = if opts.interaction == Interaction::None {
         // Congestion waves are made by drivers responding to their leaders.
         (free.clone(), free)
+    } else if opts.interaction == Interaction::Strong {
+        // Drivers who always react keep up a higher flow through the bottleneck than the
+        // normal world's (whose drifting spells leave larger gaps): more inflow makes both
+        // carriageways congest, so that pairs are as long.
+        let dense = Scenario {
+            inflow_congested: 0.65,
+            ..congested
+        };
+        (dense.clone(), dense)
     } else if r % 2 == 1 {
         (congested, free)
     } else {

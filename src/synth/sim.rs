@@ -11,6 +11,7 @@ use crate::control::idm::Idm;
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
+use std::collections::VecDeque;
 
 /// Simulation step, s (highD's 25 Hz).
 pub const DT: f64 = 0.04;
@@ -56,11 +57,11 @@ pub enum Interaction {
 impl Interaction {
     /// A drifting driver's pull towards its drift speed (1/s) and acceleration noise
     /// (m/s² per √s). The null world's drivers hold their pace more tightly, so that gaps, which
-    /// nobody corrects there, stay car-following gaps over the road (their spread grows by
-    /// about 4 m a minute instead of 40).
+    /// nobody corrects there, stay car-following gaps over the road (their spread grows to
+    /// about 3 m over the 212 s a vehicle spends on the road at 8 m/s, against 40 m a minute).
     fn drift(self) -> (f64, f64) {
         match self {
-            Interaction::None => (0.4, 0.05),
+            Interaction::None => (0.6, 0.04),
             _ => (0.08, 0.12),
         }
     }
@@ -119,9 +120,53 @@ pub struct Vehicle {
     pub leader: Option<(usize, f64)>,
     /// Desired speed used in the last step (its own, or the bottleneck's when lower), m/s.
     v0_used: f64,
+    /// Reaction time in steps: the driver responds to what it saw this many steps ago.
+    reaction: usize,
+    /// What the driver saw over its last `reaction + 1` steps, oldest first; the oldest is
+    /// what the last step responded to.
+    seen: VecDeque<Seen>,
     /// Whether the emergency rule (gap below 1 m: −9 m/s²) or the no-overlap clamp acted on
     /// the last step.
     pub emergency: bool,
+}
+
+/// One look at the road ahead, taken at the start of a step.
+#[derive(Debug, Clone, Copy)]
+struct Seen {
+    /// Simulation time, s.
+    at: f64,
+    /// The driver's own front bumper position then, m.
+    s: f64,
+    /// The leader then; `None`: no leader.
+    lead: Option<Lead>,
+}
+
+/// A leader's state as a driver sees it.
+#[derive(Debug, Clone, Copy)]
+struct Lead {
+    /// Rear bumper position, m.
+    rear: f64,
+    /// Speed, m/s.
+    v: f64,
+    /// Acceleration over its last step, m/s².
+    a: f64,
+}
+
+impl Lead {
+    /// This leader `dt` s later if it kept its acceleration (until it stops).
+    fn ahead(self, dt: f64) -> Lead {
+        let t_stop = if self.a < 0.0 {
+            self.v / -self.a
+        } else {
+            f64::INFINITY
+        };
+        let t = dt.min(t_stop);
+        Lead {
+            rear: self.rear + self.v * t + 0.5 * self.a * t * t,
+            v: (self.v + self.a * t).max(0.0),
+            a: if dt < t_stop { self.a } else { 0.0 },
+        }
+    }
 }
 
 /// Traffic state over time for one carriageway.
@@ -157,6 +202,8 @@ pub struct Carriageway {
     pub geo: Geometry,
     pub scenario: Scenario,
     pub interaction: Interaction,
+    /// Simulation time of the current state (after the last step), s.
+    now: f64,
     pub vehicles: Vec<Vehicle>,
     rng: Xoshiro256PlusPlus,
     next_key: usize,
@@ -180,7 +227,9 @@ fn idm(v: f64, v0: f64, gap: Option<(f64, f64)>, t: f64, s0: f64, a: f64, b: f64
 }
 
 /// The null world's common pace per lane (rightmost first), m/s.
-const NULL_LANE_SPEED: [f64; 4] = [25.0, 28.0, 31.0, 33.0];
+/// Slow enough that pairs stay in the 420 m section for the pair rules' 20 s, as the normal
+/// world's congested pairs do.
+const NULL_LANE_SPEED: [f64; 4] = [8.0, 10.0, 12.0, 14.0];
 
 /// The deterministic part of a drifting driver's acceleration change over one step: an
 /// Ornstein-Uhlenbeck pull towards holding its drift speed (capped by the desired speed).
@@ -220,32 +269,44 @@ impl Vehicle {
                 || a_idm < -1.0)
     }
 
-    /// The leader that tells nothing beyond this driver's own state: one at its own speed
-    /// (closing speed 0) at the gap where its IDM response equals its current acceleration, as
-    /// (gap m, speed m/s); `None` (no leader) where no gap gives that much acceleration.
-    fn neutral_leader(&self) -> Option<(f64, f64)> {
-        let v0 = self.v0_used;
-        let free = self.idm(v0, None);
-        let push = (free - self.a) / self.a_max;
-        (push > 1e-9).then(|| {
-            let s_star = Idm::new([v0, self.s0, self.t_headway, self.a_max, self.b])
-                .desired_gap(self.v, 0.0);
-            (s_star / push.sqrt(), self.v)
-        })
+    /// Records what the driver sees now (`look.at`, its position `look.s`); returns what it
+    /// responds to as (gap m, closing speed m/s): the leader of the look `reaction` steps ago
+    /// (or its first, for a driver not on the road so long), extrapolated to now at the speed
+    /// it had then (the driver anticipates, as in Treiber's human driver model; without it,
+    /// delayed IDM drivers collide), against its own position and speed now.
+    fn see(&mut self, look: Seen) -> Option<(f64, f64)> {
+        let (now, s_now) = (look.at, look.s);
+        self.seen.push_back(look);
+        while self.seen.len() > self.reaction + 1 {
+            self.seen.pop_front();
+        }
+        let old = self.seen.front().expect("just pushed");
+        old.lead
+            .map(|l| (l.rear + l.v * (now - old.at) - s_now, self.v - l.v))
     }
 
     /// The accelerations (m/s², one per step) of this driver's deterministic model over the
-    /// next [`INFLUENCE_HORIZON_S`], behind a leader at (gap m, speed m/s) now that holds its
-    /// speed (`None`: no leader). Deterministic: no noise, no random mode switches or braking
-    /// onsets, the desired speed of the last step; forced reactions, running braking manoeuvres
-    /// and the emergency rule act as in [`Carriageway::step`].
-    fn rollout(&self, world: Interaction, leader: Option<(f64, f64)>) -> [f64; INFLUENCE_STEPS] {
+    /// next [`INFLUENCE_HORIZON_S`] from time `now`, having seen `seen` and then seeing the
+    /// leader `track(t)` at time t. Deterministic: no noise, no
+    /// random mode switches or braking onsets, the desired speed of the last step; delayed
+    /// perception, forced reactions, running braking manoeuvres and the emergency rule act as
+    /// in [`Carriageway::step`].
+    fn rollout(
+        &self,
+        world: Interaction,
+        now: f64,
+        seen: VecDeque<Seen>,
+        track: impl Fn(f64) -> Option<Lead>,
+    ) -> [f64; INFLUENCE_STEPS] {
         let mut me = self.clone();
+        me.seen = seen;
         let v0 = self.v0_used;
         let mut out = [0.0; INFLUENCE_STEPS];
-        let mut lead = leader;
-        for a_out in &mut out {
-            let gd = lead.map(|(g, vl)| (g, me.v - vl));
+        for (k, a_out) in out.iter_mut().enumerate() {
+            let at = now + k as f64 * DT;
+            let lead = track(at);
+            let actual = lead.map(|l| (l.rear - me.s, me.v - l.v));
+            let gd = me.see(Seen { at, s: me.s, lead });
             let a_idm = me.idm(v0, gd);
             if me.drifting && me.forced(world, gd, a_idm) {
                 me.drifting = false;
@@ -256,12 +317,10 @@ impl Vehicle {
             } else {
                 a_idm
             };
-            let a = finish_accel(a, &mut me.brake_left, me.brake_a, gd);
+            let a = finish_accel(a, &mut me.brake_left, me.brake_a, actual);
             let v_new = (me.v + a * DT).max(0.0);
             *a_out = (v_new - me.v) / DT;
-            if let Some((g, vl)) = &mut lead {
-                *g += (*vl - 0.5 * (me.v + v_new)) * DT;
-            }
+            me.s += 0.5 * (me.v + v_new) * DT;
             me.v = v_new;
         }
         out
@@ -273,17 +332,38 @@ const INFLUENCE_STEPS: usize = 15;
 const _: () = assert!((INFLUENCE_STEPS as f64 * DT - INFLUENCE_HORIZON_S).abs() < 1e-9);
 
 impl Carriageway {
-    /// The leader's influence on vehicle `i`'s next [`INFLUENCE_HORIZON_S`], m/s²: the RMS over
-    /// that horizon of the difference between its deterministic driver-model accelerations
-    /// behind its actual leader (vehicle `leader`, holding its speed) and behind the neutral
-    /// leader, which says nothing beyond the driver's own state (`schemas/groundtruth.md`).
-    /// 0 without a leader.
+    /// The leader's influence on vehicle `i`'s next [`INFLUENCE_HORIZON_S`], m/s²
+    /// (`schemas/groundtruth.md`): the RMS over that horizon of the difference between the
+    /// driver model's deterministic accelerations behind its actual leader (vehicle `leader`:
+    /// what the driver has seen of it and not yet responded to, then the leader keeping its
+    /// current acceleration) and behind the neutral leader: the look the driver last responded
+    /// to, continued at its speed and acceleration, which tells nothing that the driver's own
+    /// motion does not already reflect. What differs is what the leader did since.
     pub fn influence(&self, i: usize, leader: Option<usize>) -> f64 {
         let me = &self.vehicles[i];
-        let Some(j) = leader else { return 0.0 };
-        let l = &self.vehicles[j];
-        let actual = me.rollout(self.interaction, Some((l.s - l.length - me.s, l.v)));
-        let neutral = me.rollout(self.interaction, me.neutral_leader());
+        let now = self.now;
+        let current = leader.map(|j| {
+            let l = &self.vehicles[j];
+            Lead {
+                rear: l.s - l.length,
+                v: l.v,
+                a: l.a,
+            }
+        });
+        let actual = me.rollout(self.interaction, now, me.seen.clone(), |t| {
+            current.map(|l| l.ahead(t - now))
+        });
+        let last = me.seen.front().copied();
+        let neutral_at = |t: f64| last.and_then(|o| o.lead.map(|l| l.ahead(t - o.at)));
+        let seen = me
+            .seen
+            .iter()
+            .map(|o| Seen {
+                lead: neutral_at(o.at),
+                ..*o
+            })
+            .collect();
+        let neutral = me.rollout(self.interaction, now, seen, neutral_at);
         let ss: f64 = actual
             .iter()
             .zip(&neutral)
@@ -298,6 +378,7 @@ impl Carriageway {
             geo,
             scenario,
             interaction,
+            now: f64::NEG_INFINITY,
             vehicles: Vec::new(),
             rng: Xoshiro256PlusPlus::seed_from_u64(seed),
             next_key: 0,
@@ -331,6 +412,10 @@ impl Carriageway {
         self.next_key += 1;
         let drifting = r.random_bool(0.4);
         let t_headway = r.random_range(0.7..1.3);
+        let reaction_s: f64 = match self.interaction {
+            Interaction::Strong => r.random_range(0.2..0.4),
+            _ => r.random_range(0.3..0.8),
+        };
         // The null world's drivers all hold their lane's pace (their own desired speeds differ
         // by several m/s, which would close every gap within a minute).
         let (v0, drifting) = match self.interaction {
@@ -366,6 +451,8 @@ impl Carriageway {
             lane_changes: 0,
             leader: None,
             v0_used: v0,
+            reaction: (reaction_s / DT).round() as usize,
+            seen: VecDeque::new(),
             emergency: false,
         }
     }
@@ -418,6 +505,18 @@ impl Carriageway {
                 let (me, l) = (&self.vehicles[i], &self.vehicles[j]);
                 (l.s - l.length - me.s, me.v - l.v, l.key)
             });
+            let look = Seen {
+                at: t,
+                s: self.vehicles[i].s,
+                lead: lead.map(|j| {
+                    let l = &self.vehicles[j];
+                    Lead {
+                        rear: l.s - l.length,
+                        v: l.v,
+                        a: l.a,
+                    }
+                }),
+            };
             let z1 = self.normal();
             let u: f64 = self.rng.random();
             let u2: f64 = self.rng.random();
@@ -429,10 +528,13 @@ impl Carriageway {
                 _ => me.v0,
             };
             me.v0_used = v0;
-            let gd = gap.map(|(g, dv, _)| (g, dv));
+            // The driver responds to what it saw `reaction` steps ago; the mode label and the
+            // emergency rule go by the actual gap.
+            let actual = gap.map(|(g, dv, _)| (g, dv));
+            let gd = me.see(look);
             let a_idm = me.idm(v0, gd);
             let interacting =
-                gd.is_some_and(|(g, _)| g < 3.0 * (me.s0 + me.v * me.t_headway) + 10.0);
+                actual.is_some_and(|(g, _)| g < 3.0 * (me.s0 + me.v * me.t_headway) + 10.0);
             let ttc = gd.and_then(|(g, dv)| (dv > 0.0).then(|| g / dv));
             me.mode_time += DT;
             // Spontaneous hard braking (the leaders that brake now and then); none in the null
@@ -479,8 +581,8 @@ impl Carriageway {
             } else {
                 me.mode = Mode::Reacting;
             }
-            me.emergency = gd.is_some_and(|(g, _)| g < 1.0);
-            accel.push(finish_accel(a, &mut me.brake_left, me.brake_a, gd));
+            me.emergency = actual.is_some_and(|(g, _)| g < 1.0);
+            accel.push(finish_accel(a, &mut me.brake_left, me.brake_a, actual));
         }
         for (i, &a) in accel.iter().enumerate() {
             let me = &mut self.vehicles[i];
@@ -510,6 +612,7 @@ impl Carriageway {
         }
         self.vehicles.retain(|v| v.s - v.length < self.geo.road_len);
         self.resort();
+        self.now = t + DT;
     }
 
     fn insert(&mut self, t: f64) {
@@ -544,7 +647,13 @@ impl Carriageway {
             } else {
                 v.v0.min(v_lead + 2.0).min(0.9 * v.v0)
             };
-            let need = v.s0 + v_in * v.t_headway + 2.0;
+            // The null world's gaps wander by a few metres and nobody corrects them: room for it.
+            let margin = if self.interaction == Interaction::None {
+                14.0
+            } else {
+                2.0
+            };
+            let need = v.s0 + v_in * v.t_headway + margin;
             if space >= need {
                 v.v = v_in.min(((space - v.s0) / v.t_headway.max(0.5)).max(0.0));
                 v.s = 0.0_f64.min(space - need);
