@@ -486,8 +486,13 @@ fn subsets_text(s: &Value, t: &mut String) {
 /// Ground truth, stage timings and the files written.
 fn tail_text(s: &Value, t: &mut String) {
     let f = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
-    if !s["groundtruth_auc"].is_null() {
-        let a = &s["groundtruth_auc"];
+    let a = &s["groundtruth_auc"];
+    if !a.is_null() && (a["reacting_frames"] == 0 || a["drifting_frames"] == 0) {
+        t.push_str(&format!(
+            "ground truth: {} reacting and {} drifting frames: no ROC AUC between the modes\n",
+            a["reacting_frames"], a["drifting_frames"]
+        ));
+    } else if !a.is_null() {
         t.push_str(&format!(
             "ground truth: ROC AUC reacting vs drifting frames: js {:.3}, w2 {:.3} ({} reacting, {} drifting frames)\n",
             f(&a["js"]),
@@ -496,7 +501,14 @@ fn tail_text(s: &Value, t: &mut String) {
             a["drifting_frames"]
         ));
     }
-    if !s["groundtruth_influence"].is_null() {
+    if !s["groundtruth_influence"].is_null() && s["groundtruth_influence"]["spearman_js"].is_null()
+    {
+        let g = &s["groundtruth_influence"];
+        t.push_str(&format!(
+            "ground truth: the leader's influence is {} on all {} frames (a world without interaction): nothing to rank\n",
+            g["influence_m_s2"]["mean"], g["frames"]
+        ));
+    } else if !s["groundtruth_influence"].is_null() {
         let g = &s["groundtruth_influence"];
         t.push_str(&format!(
             "ground truth: js and w2 against the leader's influence ({} frames): Spearman {:.3}, {:.3}; ROC AUC top {}% influence vs rest {:.3}, {:.3}\n",
