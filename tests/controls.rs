@@ -35,6 +35,8 @@ fn scan_world(world: &str) -> Value {
         data.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
+        "--seed",
+        "1",
         "--quiet",
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

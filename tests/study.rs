@@ -82,6 +82,7 @@ fn study_writes_table_i_and_simulate_reproduces_it_from_the_policy_files() {
         "table.csv",
         "table.md",
         "trajectories.parquet",
+        "claims.json",
     ] {
         assert!(listing(&out).contains(&f.to_string()), "{f} missing");
     }
@@ -136,6 +137,54 @@ fn study_writes_table_i_and_simulate_reproduces_it_from_the_policy_files() {
         let non = table[&(t.clone(), "non".into(), "time_psi".into())];
         assert!(int.0 > 0.0 && int.1 == 0.0 && non.0 == 0.0);
     }
+    // claims.json: every claim counted over the test pairs, each count and each pair's verdict
+    // the same as table.csv's means and sds give (recomputed here from the CSV, which writes
+    // the values exactly). None of the paper's claims follows per pair from the generator's
+    // construction: the policies are NUTS posteriors of a few frames each, and whether π_int
+    // keeps larger gaps than π_non depends on the parameters they get; so what is asserted is
+    // that the counts are what the simulation says, not what they are.
+    let claims: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("claims.json")).unwrap()).unwrap();
+    assert_eq!(claims["format"], "cf-scan/claims");
+    assert_eq!(claims["pairs"], 3);
+    let cl = claims["claims"].as_array().unwrap();
+    assert_eq!(cl.len(), 5);
+    for c in cl {
+        let (a, b, metric) = (
+            c["a"].as_str().unwrap(),
+            c["b"].as_str().unwrap(),
+            c["metric"].as_str().unwrap(),
+        );
+        let sd = match c["statistic"].as_str().unwrap() {
+            "mean over runs" => false,
+            "sd over runs" => true,
+            s => panic!("statistic {s}"),
+        };
+        let above = match c["holds_when"].as_str().unwrap() {
+            "a > b" => true,
+            "a < b" => false,
+            s => panic!("holds_when {s}"),
+        };
+        let mut supporting = Vec::new();
+        for t in &test {
+            let get = |p: &str| {
+                let x = table[&(t.clone(), p.to_string(), metric.to_string())];
+                if sd { x.1 } else { x.0 }
+            };
+            let (va, vb) = (get(a), get(b));
+            if if above { va > vb } else { va < vb } {
+                supporting.push(serde_json::Value::from(t.as_str()));
+            }
+        }
+        assert_eq!(c["supporting_pairs"].as_array().unwrap(), &supporting, "{c}");
+        assert_eq!(c["supporting"], supporting.len(), "{c}");
+        assert_eq!(c["compared"], 3, "{c}");
+        assert_eq!(
+            c["supporting_pairs"].as_array().unwrap().len() + c["other_pairs"].as_array().unwrap().len(),
+            3
+        );
+    }
+    assert!(text.contains("claim: "), "{text}");
     // Each test pair's subsets: 3 % / 3 % / 6 % of its eligible frames.
     let md = std::fs::read_to_string(out.join("table.md")).unwrap();
     assert!(md.contains("## RMSE of the gap [m]") && md.contains("**"));

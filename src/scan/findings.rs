@@ -286,13 +286,15 @@ fn truth_figures(scored: &[&Scored], selections: &[Vec<Selection>]) -> Option<Tr
     let (mut elig_sum, mut elig_n) = (0.0, 0usize);
     for s in scored {
         for (k, ft) in s.truth.iter().enumerate() {
-            let (a, b) = match ft.mode {
-                Some(Mode::Reacting) => (&mut t.js_reacting, &mut t.w2_reacting),
-                Some(Mode::Drifting) => (&mut t.js_drifting, &mut t.w2_drifting),
-                _ => (&mut Vec::new(), &mut Vec::new()),
+            let by_mode = match ft.mode {
+                Some(Mode::Reacting) => Some((&mut t.js_reacting, &mut t.w2_reacting)),
+                Some(Mode::Drifting) => Some((&mut t.js_drifting, &mut t.w2_drifting)),
+                _ => None,
             };
-            a.push(s.scores.js[k]);
-            b.push(s.scores.w2[k]);
+            if let Some((a, b)) = by_mode {
+                a.push(s.scores.js[k]);
+                b.push(s.scores.w2[k]);
+            }
             if ft.influence.is_finite() {
                 infl.push(ft.influence);
                 js.push(s.scores.js[k]);

@@ -108,6 +108,10 @@ pub fn summarise(
         ));
     }
     let mut gt_cache: HashMap<String, Option<GroundTruth>> = HashMap::new();
+    // The sidecar's influence is over the next 0.6 s: the scores estimate it only under a
+    // model whose future window is that long.
+    let horizon_matches =
+        (spec.future as f64 * model.dt_s - crate::synth::sim::INFLUENCE_HORIZON_S).abs() < 1e-6;
     progress.start("score", reads.iter().map(|r| r.pairs() as u64).sum());
     let mut gi = 0usize;
     let mut inputs = Vec::with_capacity(reads.len());
@@ -134,7 +138,13 @@ pub fn summarise(
                     Some(gt) => s
                         .sample
                         .iter()
-                        .map(|&i| gt.frame(p, i, spec.future))
+                        .map(|&i| {
+                            let mut t = gt.frame(p, i, spec.future);
+                            if !horizon_matches {
+                                t.influence = f64::NAN;
+                            }
+                            t
+                        })
                         .collect(),
                     None => Vec::new(),
                 };

@@ -114,6 +114,7 @@ fn influence_json(f: &Findings) -> Value {
         "top_percent": 100.0 * super::findings::TOP_INFLUENCE,
         "top_threshold_m_s2": i.top_threshold,
         "top_frames": i.top_frames,
+        "top_fraction": i.top_frames as f64 / i.frames.max(1) as f64,
         "auc_top_js": i.auc_js,
         "auc_top_w2": i.auc_w2,
         "eligible_mean_influence_m_s2": t.eligible_influence,
@@ -501,12 +502,13 @@ fn tail_text(s: &Value, t: &mut String) {
             a["drifting_frames"]
         ));
     }
-    if !s["groundtruth_influence"].is_null() && s["groundtruth_influence"]["spearman_js"].is_null()
+    if !s["groundtruth_influence"].is_null()
+        && s["groundtruth_influence"]["influence_m_s2"]["zero_fraction"].as_f64() == Some(1.0)
     {
         let g = &s["groundtruth_influence"];
         t.push_str(&format!(
-            "ground truth: the leader's influence is {} on all {} frames (a world without interaction): nothing to rank\n",
-            g["influence_m_s2"]["mean"], g["frames"]
+            "ground truth: the leader's influence is 0 on all {} frames (a world without interaction): nothing to rank\n",
+            g["frames"]
         ));
     } else if !s["groundtruth_influence"].is_null() {
         let g = &s["groundtruth_influence"];

@@ -20,6 +20,7 @@ use crate::intensity::{JsMethod, Scorer, Which};
 use crate::io::{BatchWriter, Staging};
 use crate::model::{FitOptions, GmrModel, train as train_model};
 use crate::pairs::{FrameWriter, Pair};
+use crate::report::claims::{claims_text, write_claims};
 use crate::report::simulation::write_simulation;
 use crate::report::table::summary_text;
 use crate::sample::{Kind, fmt_pct};
@@ -183,6 +184,7 @@ pub fn study(
         &format!("{notes_md}{appendix}"),
         serde_json::json!({ "study": summary.clone() }),
     )?;
+    let claims = write_claims(&dir.join("claims.json"), &sims)?;
     staging.commit()?;
     let mut text = String::new();
     for nt in notes {
@@ -193,6 +195,7 @@ pub fn study(
         model.weights.len()
     ));
     text.push_str(&summary_text(&sims, &o.strategies));
+    text.push_str(&claims_text(&claims));
     text.push_str(&format!(
         "fit {fit_s:.1} s, score {score_s:.1} s, calibrate {} × 3 policies {cal_s:.1} s, simulate {steps} steps {sim_s:.1} s ({:.0} steps/s)\n",
         got_test,

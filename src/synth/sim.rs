@@ -342,6 +342,10 @@ impl Carriageway {
     pub fn influence(&self, i: usize, leader: Option<usize>) -> f64 {
         let me = &self.vehicles[i];
         let now = self.now;
+        if !now.is_finite() || me.seen.is_empty() {
+            // Not stepped yet: nothing seen, nothing to respond to.
+            return 0.0;
+        }
         let current = leader.map(|j| {
             let l = &self.vehicles[j];
             Lead {
@@ -468,6 +472,11 @@ impl Carriageway {
         for o in &mut self.order {
             o.sort_by(|&a, &b| veh[a].s.total_cmp(&veh[b].s));
         }
+    }
+
+    /// The leader of vehicle `i` now (after the last step's lane changes), by index.
+    pub fn leader_of(&self, i: usize) -> Option<usize> {
+        self.ahead_of(self.vehicles[i].lane, self.vehicles[i].s, Some(i))
     }
 
     /// The vehicle directly ahead of position `s` in `lane` (excluding `me`), by index.
@@ -699,6 +708,9 @@ impl Carriageway {
                     if ok {
                         me.lane = target;
                         me.lane_changes += 1;
+                        // It has been watching the new lane: from now on it responds to the
+                        // new leader, not, for a reaction time, to the one it left.
+                        me.seen.clear();
                         self.resort();
                     } else {
                         me.lc_target = None;

@@ -251,8 +251,7 @@ impl Tracker {
         self.truth.v.push(v.v);
         self.truth.a.push(v.a);
         self.truth.lane.push(lane);
-        let leader_index = v.leader.and_then(|(key, _)| index_of.get(&key).copied());
-        self.truth.influence.push(road.influence(i, leader_index));
+        self.truth.influence.push(road.influence(i, road.leader_of(i)));
         self.truth.emergency.push(v.emergency);
         *self.mode_counts.entry(v.mode.name()).or_default() += 1;
         id
