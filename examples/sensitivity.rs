@@ -18,6 +18,11 @@ use cf_scan::pairs::{Pair, read_frames};
 use cf_scan::scan::{Quiet, score_pairs};
 use cf_scan::stats::spearman;
 
+/// A frame: (pair index, frame number).
+type Key = (usize, i64);
+/// js of every scored frame.
+type Scores = Vec<(Key, f64)>;
+
 /// One way of fitting the model.
 struct Variant {
     name: &'static str,
@@ -49,7 +54,7 @@ fn fit(pairs: &[Pair], spec: WindowSpec, dt: f64, v: &Variant) -> GmrModel {
 }
 
 /// js of every scored frame, keyed by (pair, frame), in pair order.
-fn js_of(pairs: &[Pair], m: &GmrModel, dt: f64) -> Vec<((usize, i64), f64)> {
+fn js_of(pairs: &[Pair], m: &GmrModel, dt: f64) -> Scores {
     let scorer = Scorer::for_model(m, JsMethod::default()).expect("scorer");
     let which = Which {
         js: true,
@@ -64,7 +69,7 @@ fn js_of(pairs: &[Pair], m: &GmrModel, dt: f64) -> Vec<((usize, i64), f64)> {
 }
 
 /// The keys of the top `pct` % by score.
-fn top(v: &[((usize, i64), f64)], pct: f64) -> HashSet<(usize, i64)> {
+fn top(v: &[(Key, f64)], pct: f64) -> HashSet<Key> {
     let mut s: Vec<_> = v.iter().filter(|x| x.1.is_finite()).collect();
     s.sort_by(|a, b| b.1.total_cmp(&a.1));
     let n = ((pct / 100.0) * s.len() as f64).round() as usize;
@@ -132,14 +137,10 @@ fn main() {
             seed: 0,
         },
     ];
-    println!(
-        "{path}: {} pairs, {:.2} s period",
-        pairs.len(),
-        dt
-    );
+    println!("{path}: {} pairs, {:.2} s period", pairs.len(), dt);
     println!("\n| model | K | Spearman js vs default | top-3 % overlap | fit + score s |");
     println!("|---|---|---|---|---|");
-    let mut base: Option<(Vec<((usize, i64), f64)>, HashSet<(usize, i64)>)> = None;
+    let mut base: Option<(Scores, HashSet<Key>)> = None;
     for v in &variants {
         let t = Instant::now();
         let m = fit(&pairs, spec, dt, v);

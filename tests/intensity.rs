@@ -252,7 +252,7 @@ fn independent_leader_gives_zero_intensity() {
 }
 
 /// The accuracy bound: the default estimator against max(0.002, 2 %) of the audit's reference
-/// (`intensity::audit`) on every 3rd frame (6,779) of a model fitted to synthetic traffic
+/// (`intensity::audit`) on every 3rd frame of a model fitted to synthetic traffic
 /// (K = 4), whose nearly deterministic accelerations give narrow conditional components
 /// beside a broad one: the case of the narrow-component path (`docs/js-estimator.md`).
 /// About a minute in the dev profile (the audit's Monte Carlo).
@@ -333,8 +333,9 @@ fn quadrature_accuracy_on_a_fitted_model() {
     );
     // The default does not keep the bound on every frame of a model it was not tuned on
     // (issue 19: 43 of 34,664 frames of a real-data model, worst 2.85x). This test's model
-    // was one it was tuned on until the generator's drivers got reaction times; since then 2 of
-    // 6,779 frames are over, worst 1.82x (0.0611 against 0.0648). Until the estimator controls
+    // was one it was tuned on until the generator's drivers got reaction times; with them 2 of
+    // 6,779 frames were over, worst 1.82x (0.0611 against 0.0648; measured before the
+    // lane-change fix of the generator, which changed the data again). Until the estimator controls
     // its error by construction, the test holds the misses to that: at most 1 frame in 1,000
     // over the bound, none over 2x.
     assert!(

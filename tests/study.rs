@@ -176,11 +176,16 @@ fn study_writes_table_i_and_simulate_reproduces_it_from_the_policy_files() {
                 supporting.push(serde_json::Value::from(t.as_str()));
             }
         }
-        assert_eq!(c["supporting_pairs"].as_array().unwrap(), &supporting, "{c}");
+        assert_eq!(
+            c["supporting_pairs"].as_array().unwrap(),
+            &supporting,
+            "{c}"
+        );
         assert_eq!(c["supporting"], supporting.len(), "{c}");
         assert_eq!(c["compared"], 3, "{c}");
         assert_eq!(
-            c["supporting_pairs"].as_array().unwrap().len() + c["other_pairs"].as_array().unwrap().len(),
+            c["supporting_pairs"].as_array().unwrap().len()
+                + c["other_pairs"].as_array().unwrap().len(),
             3
         );
     }

@@ -124,7 +124,9 @@ pub fn claims_json(sims: &[PairSimulation]) -> Value {
                         } else {
                             no.push(sim.pair_id.clone());
                         }
-                        per.push(json!({"pair_id": sim.pair_id, "a": a, "b": b, "supports": holds}));
+                        per.push(
+                            json!({"pair_id": sim.pair_id, "a": a, "b": b, "supports": holds}),
+                        );
                     }
                     _ => skipped.push(sim.pair_id.clone()),
                 }
@@ -160,7 +162,9 @@ pub fn claims_text(v: &Value) -> String {
     for c in v["claims"].as_array().into_iter().flatten() {
         out.push_str(&format!(
             "claim: {} of {} pairs: {}\n",
-            c["supporting"], c["compared"], c["claim"].as_str().unwrap_or("")
+            c["supporting"],
+            c["compared"],
+            c["claim"].as_str().unwrap_or("")
         ));
     }
     out

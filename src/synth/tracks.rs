@@ -251,7 +251,9 @@ impl Tracker {
         self.truth.v.push(v.v);
         self.truth.a.push(v.a);
         self.truth.lane.push(lane);
-        self.truth.influence.push(road.influence(i, road.leader_of(i)));
+        self.truth
+            .influence
+            .push(road.influence(i, road.leader_of(i)));
         self.truth.emergency.push(v.emergency);
         *self.mode_counts.entry(v.mode.name()).or_default() += 1;
         id
