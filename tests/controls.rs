@@ -2,11 +2,12 @@
 //! (`cf-scan synth --interaction normal|strong|none`), each fitted and scanned with the default
 //! settings, against the generator's counterfactual influence (`schemas/groundtruth.md`).
 //!
-//! The bounds come from 13–14 worlds of each kind (one recording of 3 minutes, seeds 21–25 and
+//! The bounds come from 14 worlds of each kind (one recording of 3 minutes, seeds 21–25 and
 //! 31–37, and of 4 minutes, seeds 11 and 12; scanned with `--seed 1`; release build; the table
 //! is in `docs/groundtruth.md`, made by `examples/controls.sh`), of which this test runs seed 31.
-//! Each bound is stated with the range measured and sits well below its smallest figure: one
-//! recording of 3 minutes (40–250 pairs) varies a good deal between seeds.
+//! Each bound is stated with the range measured and sits below its smallest figure, most of
+//! them well below (not the normal world's Spearman, 0.1 against 0.108): one recording of 3–4
+//! minutes (40–310 pairs) varies a good deal between seeds.
 
 mod common;
 
@@ -111,10 +112,11 @@ fn assert_js_finds_influence(s: &Value, world: &str, b: &Bounds) {
 #[test]
 fn in_the_normal_world_js_ranks_the_leaders_influence() {
     let s = scan_world("normal");
-    // Measured: Spearman 0.17–0.34, top-decile AUC 0.66–0.78; interactive 3 % over random 3 %
+    // Measured: Spearman 0.11–0.34 (0.11 on one seed: the bound is close there), top-decile
+    // AUC 0.66–0.78; interactive 3 % over random 3 %
     // 3.8–7.0x, over non-interactive 5.0–20x; interactive 10 % over random 2.3–3.0x. w2 does
-    // worse here (Spearman −0.10–0.25, AUC 0.46–0.76) and the mode labels are the weak truth
-    // that the influence replaces (js's AUC for reacting against drifting frames 0.56–0.66):
+    // worse here (Spearman −0.39–0.25, AUC 0.46–0.76) and the mode labels are the weak truth
+    // that the influence replaces (js's AUC for reacting against drifting frames 0.47–0.66):
     // neither is asserted.
     let b = Bounds {
         spearman: 0.1,
@@ -130,7 +132,7 @@ fn in_the_normal_world_js_ranks_the_leaders_influence() {
 fn in_the_strong_world_js_and_w2_rank_the_leaders_influence() {
     let s = scan_world("strong");
     // Measured: Spearman 0.26–0.48, top-decile AUC 0.73–0.84; interactive 3 % over random 3 %
-    // 2.2–12x, over non-interactive 11–27x; interactive 10 % over random 2.4–4.9x.
+    // 2.2–12x, over non-interactive 11–27x; interactive 10 % over random 2.3–4.9x.
     let b = Bounds {
         spearman: 0.2,
         auc: 0.66,
