@@ -173,7 +173,11 @@ fn scan_per_pair_end_to_end() {
     }
     // No staging leftovers next to or inside the output.
     assert_eq!(common::listing(tmp.path()), vec!["data", "out"]);
-    assert!(common::listing(&out).iter().all(|n| !n.starts_with('.')));
+    assert!(
+        common::listing(&out)
+            .iter()
+            .all(|n| !n.starts_with('.') || n == cf_scan::io::MARKER)
+    );
     let png = std::fs::read(out.join("histogram_js.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
 

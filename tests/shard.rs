@@ -258,6 +258,7 @@ fn shards_into_one_directory_never_mix() {
     assert_eq!(
         common::listing(&out),
         [
+            cf_scan::io::MARKER,
             "frames.parquet",
             "model.json",
             "partial.json",

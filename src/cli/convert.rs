@@ -6,6 +6,7 @@ use cf_scan::ingest::fleet::ros2_writer::convert_recording_ros2;
 use cf_scan::ingest::fleet::writer::{Encoding, LogLayout, convert_recording};
 use cf_scan::ingest::highd::Recording;
 use cf_scan::ingest::{Input, resolve};
+use cf_scan::io::Staging;
 use cf_scan::{Error, Result};
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -61,6 +62,9 @@ pub struct Args {
     /// Uncompressed chunk size, KiB.
     #[arg(long, default_value_t = 256)]
     chunk_kib: u64,
+    /// Replace an earlier output directory of cf-scan.
+    #[arg(long)]
+    force: bool,
 }
 
 pub fn run(a: Args, quiet: bool) -> Result<()> {
@@ -79,6 +83,8 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         chunk_size: a.chunk_kib.max(1) * 1024,
     };
     let resolved = resolve(&a.inputs)?;
+    // The logs appear in --out all at once, when every recording is converted.
+    let staging = Staging::new(&a.out, a.force)?;
     let pb = super::progress(quiet, resolved.inputs.len() as u64, "recordings");
     let mut files = 0usize;
     for input in &resolved.inputs {
@@ -90,11 +96,12 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         };
         let rec = Recording::read(rf)?;
         files += match a.format {
-            FormatArg::CfScan => convert_recording(&rec, &a.out, layout)?.len(),
-            FormatArg::Ros2 => convert_recording_ros2(&rec, &a.out, layout)?.len(),
+            FormatArg::CfScan => convert_recording(&rec, &staging.dir, layout)?.len(),
+            FormatArg::Ros2 => convert_recording_ros2(&rec, &staging.dir, layout)?.len(),
         };
         pb.inc(1);
     }
+    staging.commit()?;
     pb.finish_and_clear();
     println!(
         "wrote {files} fleet logs (one per vehicle) to {}; scan them with: cf-scan {}/*.mcap",

@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 
+use cf_scan::io::Staging;
 use cf_scan::scan::scan;
 use cf_scan::synth::{SynthOptions, generate};
 use cf_scan::{Error, Result};
@@ -41,7 +42,9 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         ..SynthOptions::default()
     };
     let pb = super::progress(quiet, a.recordings as u64, "synth");
-    let recs = generate(&data, &synth, |i| pb.set_position(i as u64))?;
+    let staging = Staging::new(&data, false)?;
+    let recs = generate(&staging.dir, &synth, |i| pb.set_position(i as u64))?;
+    staging.commit()?;
     pb.finish_and_clear();
     println!(
         "generated {} synthetic highD recording(s) of {} min in {}",

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use cf_scan::Result;
+use cf_scan::io::Staging;
 use cf_scan::synth::{Interaction, SynthOptions, generate};
 
 #[derive(Debug, clap::Args)]
@@ -26,6 +27,9 @@ pub struct Args {
     /// reacts all the time).
     #[arg(long, value_enum, default_value_t = World::Normal)]
     interaction: World,
+    /// Replace an earlier output directory of cf-scan.
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -48,7 +52,15 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         },
     };
     let pb = super::progress(quiet, a.recordings as u64, "recordings");
-    let recs = generate(&a.out, &opts, |i| pb.set_position(i as u64))?;
+    // The recordings appear in --out all at once, when every one is written.
+    let staging = Staging::new(&a.out, a.force)?;
+    let mut recs = generate(&staging.dir, &opts, |i| pb.set_position(i as u64))?;
+    staging.commit()?;
+    for r in &mut recs {
+        if let Some(name) = r.tracks.file_name() {
+            r.tracks = a.out.join(name);
+        }
+    }
     pb.finish_and_clear();
     for r in &recs {
         let modes: Vec<String> = r

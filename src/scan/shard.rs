@@ -297,7 +297,7 @@ pub fn scan_shard(
         .iter()
         .map(|i| i.path().display().to_string())
         .collect();
-    let staging = Staging::replacing(&out, opts.force)?;
+    let staging = Staging::new(&out, opts.force)?;
     let dir = staging.dir.clone();
     let mine: Vec<_> = resolved
         .inputs

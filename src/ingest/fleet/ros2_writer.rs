@@ -17,7 +17,7 @@ use serde_json::json;
 
 use super::ros::schema::{Schema, Wire};
 use super::ros::write::encode;
-use super::writer::LogLayout;
+use super::writer::{LogLayout, McapWriter, with_sources};
 use crate::ingest::csv::{CsvTable, Kind};
 use crate::ingest::highd::extract::{direction_median, flipped};
 use crate::ingest::highd::{Recording, TRACKS_COLUMNS};
@@ -165,7 +165,7 @@ pub fn convert_recording_ros2(
         let (wb, fo) = (WHEEL_BASE * len, FRONT_OVERHANG * len);
         let ro = len - wb - fo;
         let (file, handle) = AtomicFile::create(&path)?;
-        let e = |e: mcap::McapError| Error::output(&path, e.to_string());
+        let e = |e: mcap::McapError| Error::output(&path, with_sources(&e));
         let mut opts = mcap::WriteOptions::new()
             .compression(layout.compression)
             .use_chunks(layout.chunked)
@@ -174,7 +174,7 @@ pub fn convert_recording_ros2(
         if layout.chunked {
             opts = opts.chunk_size(Some(layout.chunk_size));
         }
-        let mut w = opts.create(BufWriter::new(handle)).map_err(e)?;
+        let mut w = McapWriter::new(opts.create(BufWriter::new(handle)).map_err(e)?);
         let info: BTreeMap<String, String> = [
             ("wheel_base", wb),
             ("front_overhang", fo),
@@ -278,7 +278,6 @@ pub fn convert_recording_ros2(
             }
         }
         w.finish().map_err(e)?;
-        drop(w);
         file.commit()?;
         written.push(path);
     }

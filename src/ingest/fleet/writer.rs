@@ -15,6 +15,63 @@ use crate::ingest::highd::{Recording, Tracks};
 use crate::io::AtomicFile;
 use crate::{Error, Result};
 
+/// An MCAP writer that is never dropped unfinished. mcap 0.25's `Writer` finishes itself when
+/// dropped and panics there ("self.writer should never be None") after a write failed, e.g. on
+/// a full disk; so a writer that did not finish is forgotten instead (its file handle stays
+/// open until the process ends; the [`AtomicFile`] beside it removes the file by name).
+pub(crate) struct McapWriter(Option<mcap::Writer<BufWriter<std::fs::File>>>);
+
+impl McapWriter {
+    pub(crate) fn new(w: mcap::Writer<BufWriter<std::fs::File>>) -> McapWriter {
+        McapWriter(Some(w))
+    }
+
+    /// Finishes the file (summary, footer) and closes it.
+    pub(crate) fn finish(mut self) -> std::result::Result<(), mcap::McapError> {
+        let mut w = self.0.take().expect("a writer until finished");
+        let r = w.finish();
+        if r.is_ok() {
+            drop(w);
+        } else {
+            std::mem::forget(w);
+        }
+        r.map(|_| ())
+    }
+}
+
+impl std::ops::Deref for McapWriter {
+    type Target = mcap::Writer<BufWriter<std::fs::File>>;
+    fn deref(&self) -> &Self::Target {
+        self.0.as_ref().expect("a writer until finished")
+    }
+}
+
+impl std::ops::DerefMut for McapWriter {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        self.0.as_mut().expect("a writer until finished")
+    }
+}
+
+impl Drop for McapWriter {
+    fn drop(&mut self) {
+        if let Some(w) = self.0.take() {
+            std::mem::forget(w);
+        }
+    }
+}
+
+/// An error's message with those of its sources (mcap's I/O errors say "I/O error from
+/// writing" and keep the reason, e.g. a full disk, in the source).
+pub(crate) fn with_sources(e: &dyn std::error::Error) -> String {
+    let mut msg = e.to_string();
+    let mut src = e.source();
+    while let Some(s) = src {
+        msg.push_str(&format!(": {s}"));
+        src = s.source();
+    }
+    msg
+}
+
 /// Message encoding of the written logs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Encoding {
@@ -101,7 +158,7 @@ pub fn convert_recording(rec: &Recording, dir: &Path, layout: LogLayout) -> Resu
         let name = format!("highd-{}-{id}", rec.files.number);
         let path = dir.join(format!("{name}.mcap"));
         let (file, handle) = AtomicFile::create(&path)?;
-        let e = |e: mcap::McapError| Error::output(&path, e.to_string());
+        let e = |e: mcap::McapError| Error::output(&path, with_sources(&e));
         let mut opts = mcap::WriteOptions::new()
             .compression(layout.compression)
             .use_chunks(layout.chunked)
@@ -110,7 +167,7 @@ pub fn convert_recording(rec: &Recording, dir: &Path, layout: LogLayout) -> Resu
         if layout.chunked {
             opts = opts.chunk_size(Some(layout.chunk_size));
         }
-        let mut w = opts.create(BufWriter::new(handle)).map_err(e)?;
+        let mut w = McapWriter::new(opts.create(BufWriter::new(handle)).map_err(e)?);
         let (ego_ch, obj_ch) = add_channels(&mut w, layout.encoding, &fds).map_err(e)?;
         let enc = layout.encoding;
         let mut seq = 0u32;
@@ -144,7 +201,6 @@ pub fn convert_recording(rec: &Recording, dir: &Path, layout: LogLayout) -> Resu
             }
         }
         w.finish().map_err(e)?;
-        drop(w);
         file.commit()?;
         written.push(path);
     }
