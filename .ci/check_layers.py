@@ -21,6 +21,7 @@ LAYERS = [
     ["report"],
     ["scan"],
     ["study"],
+    ["fuzzing"],
 ]
 rank = {m: i for i, layer in enumerate(LAYERS) for m in layer}
 src = pathlib.Path(__file__).resolve().parent.parent / "src"

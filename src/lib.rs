@@ -15,6 +15,7 @@
 //! 7. [`report`]: review recordings, figures and tables for people.
 //! 8. [`scan`]: the main job as stages (read → train → score → summarise → merge → sample and
 //!    statistics → write), and [`study`], the study end to end.
+//! 9. [`fuzzing`]: the fuzz targets over every reader of untrusted bytes (`fuzz/`).
 
 // Numeric kernels index several arrays in lockstep; index loops read better there.
 #![allow(clippy::needless_range_loop)]
@@ -22,6 +23,7 @@
 pub mod control;
 pub mod error;
 pub mod features;
+pub mod fuzzing;
 pub mod histogram;
 pub mod ingest;
 pub mod intensity;
