@@ -180,7 +180,7 @@ fn explain(e: &cf_scan::Error) -> String {
         E::OutputDir { why, .. } if *why == cf_scan::io::NOT_EMPTY => {
             format!("{e} (use --force to replace cf-scan's outputs there)")
         }
-        E::NoPairs(_) if !e.to_string().contains("could not be read") => {
+        E::NoPairs(_) if e.to_string().contains("too_short") => {
             format!("{e} (try a shorter --min-duration)")
         }
         E::Model(M::LostPositiveDefiniteness { .. }) => format!("{e}; raise --reg-covar"),

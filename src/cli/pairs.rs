@@ -62,6 +62,13 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         }
     }
     let (pairs, frames) = writer.counts();
+    if failed > 0 && failed == resolved.inputs.len() {
+        // Nothing was read: no empty frame table that looks like a result.
+        drop(writer);
+        return Err(Error::Usage(format!(
+            "none of the {failed} input(s) could be read (above); nothing written"
+        )));
+    }
     writer.finish()?;
     println!("{summary}");
     for (p, why) in &resolved.skipped {

@@ -19,13 +19,27 @@ pub(crate) enum Kind {
 
 /// Reads the header line of a CSV file (names trimmed, quotes and a UTF-8 BOM removed).
 pub(crate) fn read_header(path: &Path) -> Result<Vec<String>> {
+    use std::io::Read as _;
+    // A longer first line (a binary file, a file without line breaks) is refused without
+    // reading it whole.
+    const MAX_HEADER: u64 = MAX_LINE as u64;
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let mut line = String::new();
     let n = BufReader::new(file)
+        .take(MAX_HEADER + 1)
         .read_line(&mut line)
-        .map_err(|e| Error::io(path, e))?;
+        .map_err(|e| Error::input(path, format!("the header line cannot be read: {e}")))?;
     if n == 0 || line.trim().is_empty() {
         return Err(Error::input(path, "the file is empty (no header line)"));
+    }
+    if n as u64 > MAX_HEADER && !line.ends_with('\n') {
+        return Err(Error::input(
+            path,
+            format!(
+                "the first line is longer than {} MiB: not a CSV header",
+                MAX_HEADER >> 20
+            ),
+        ));
     }
     let line = line
         .trim_start_matches('\u{feff}')
@@ -74,7 +88,7 @@ pub(crate) fn expect_header(path: &Path, header: &[String], expected: &[&str]) -
 
 /// The names quoted, the first 20 of a longer list and how many more (a header of a million
 /// columns gives a line, not megabytes).
-fn quote_list(names: &[&str]) -> String {
+pub(crate) fn quote_list(names: &[&str]) -> String {
     const SHOWN: usize = 20;
     let mut s = names
         .iter()
@@ -114,6 +128,7 @@ impl CsvTable {
                 Field::new(name.as_str().into(), dt)
             })
             .collect();
+        check_line_lengths(path)?;
         let mut opts = CsvReadOptions::default()
             .with_has_header(true)
             .with_schema(Some(Arc::new(schema)));
@@ -220,7 +235,50 @@ fn polars_message(e: &polars::prelude::PolarsError) -> String {
             parts.push(l);
         }
     }
-    parts.join("; ")
+    // polars quotes the value it could not parse; a line of a gigabyte is not repeated.
+    let msg = parts.join("; ");
+    match msg.char_indices().nth(500) {
+        Some((i, _)) => format!("{} [... {} more bytes]", &msg[..i], msg.len() - i),
+        None => msg,
+    }
+}
+
+/// Longest CSV line read, bytes: a row of a million numbers. A longer line (a corrupt file, a
+/// binary one) is refused before the file is parsed, which would hold it several times over.
+const MAX_LINE: usize = 16 << 20;
+
+/// Checks that no line of `path` is longer than [`MAX_LINE`], in one streaming pass.
+fn check_line_lengths(path: &Path) -> Result<()> {
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut r = BufReader::with_capacity(1 << 20, file);
+    let (mut line, mut len) = (1usize, 0usize);
+    loop {
+        let buf = r.fill_buf().map_err(|e| Error::io(path, e))?;
+        if buf.is_empty() {
+            return Ok(());
+        }
+        let n = buf.len();
+        let mut start = 0;
+        while let Some(i) = buf[start..].iter().position(|&b| b == b'\n') {
+            if len + i > MAX_LINE {
+                break;
+            }
+            line += 1;
+            len = 0;
+            start += i + 1;
+        }
+        len += n - start;
+        if len > MAX_LINE {
+            return Err(Error::input(
+                path,
+                format!(
+                    "line {line} is longer than {} MiB: not a CSV table",
+                    MAX_LINE >> 20
+                ),
+            ));
+        }
+        r.consume(n);
+    }
 }
 
 #[cfg(test)]

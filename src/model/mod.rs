@@ -99,6 +99,19 @@ impl GmrModel {
 
     /// The mixture, after checking shapes.
     pub fn gmm(&self) -> std::result::Result<Gmm, ModelError> {
+        // Windows of more than 1000 samples (200 s at 5 Hz) are no model of car following;
+        // the bound keeps every dimension computed from them small.
+        const MAX_STEPS: usize = 1000;
+        for (name, n) in [
+            ("history_steps", self.history_steps),
+            ("future_steps", self.future_steps),
+        ] {
+            if !(1..=MAX_STEPS).contains(&n) {
+                return Err(ModelError::Malformed(format!(
+                    "{name} must be between 1 and {MAX_STEPS}, found {n}"
+                )));
+            }
+        }
         let spec = self.spec();
         let d = spec.dim();
         let k = self.weights.len();

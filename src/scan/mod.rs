@@ -333,6 +333,34 @@ fn check_some_pairs(reads: &[InputRead]) -> Result<()> {
     );
     if failed.is_empty() {
         msg.push(')');
+        // Why each input gave none: the rules that removed its candidates, and its rows
+        // dropped for non-finite values.
+        for r in reads.iter().take(20) {
+            if let Outcome::Read { summary, .. } = &r.outcome {
+                let removed: Vec<String> = summary
+                    .removed
+                    .iter()
+                    .filter(|(_, n)| *n > 0)
+                    .map(|(rule, n)| format!("{rule} {n}"))
+                    .collect();
+                msg.push_str(&format!(
+                    "\n  {}: {} candidates{}",
+                    r.path,
+                    summary.candidates,
+                    if removed.is_empty() {
+                        String::new()
+                    } else {
+                        format!(", removed by rule: {}", removed.join(", "))
+                    }
+                ));
+                for n in summary.notes.iter().filter(|n| n.contains("dropped")) {
+                    msg.push_str(&format!("; {n}"));
+                }
+            }
+        }
+        if reads.len() > 20 {
+            msg.push_str(&format!("\n  ... and {} more", reads.len() - 20));
+        }
     } else {
         msg.push_str(&format!(", {} could not be read)", failed.len()));
         for (p, e) in failed.iter().take(20) {

@@ -561,7 +561,7 @@ fn check_topics(path: &Path, info: &FileInfo, opts: &FleetOptions, roles: &RosRo
         return Err(Error::input(
             path,
             format!(
-                "no car-following topics: needs `{}` and `{}`, or ROS messages of known types{}; the file has {}",
+                "no car-following topics: needs `{}` and `{}`, or ROS messages of known types{}; the file has {}{}",
                 opts.own_ego(),
                 opts.own_objects(),
                 if roles.unreadable.is_empty() {
@@ -577,6 +577,12 @@ fn check_topics(path: &Path, info: &FileInfo, opts: &FleetOptions, roles: &RosRo
                         .map(|c| format!("`{}`", c.topic))
                         .collect::<Vec<_>>()
                         .join(", ")
+                },
+                // Why there may be none: the file is cut short or corrupt.
+                if info.truncated {
+                    format!(" ({})", info.warnings.join("; "))
+                } else {
+                    String::new()
                 }
             ),
         ));

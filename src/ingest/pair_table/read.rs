@@ -142,7 +142,9 @@ fn resolve_mapping(
                 format!(
                     "unrecognised pair-table layout (columns: {}); it needs a column mapping \
                      (schemas/pair-table-mapping.md)",
-                    header.join(",")
+                    crate::ingest::csv::quote_list(
+                        &header.iter().map(String::as_str).collect::<Vec<_>>()
+                    )
                 ),
             )
         })?,

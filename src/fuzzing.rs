@@ -1,0 +1,345 @@
+//! The fuzz targets: every reader of untrusted bytes, driven from one byte string, with the
+//! property that each must hold on any input. `fuzz/` runs them under libFuzzer (coverage
+//! guided, `fuzz/run.sh`); `tests/fuzz_corpus.rs` replays the kept corpus and every input that
+//! ever failed through the same functions, so a regression fails `cargo test`.
+//!
+//! The property, for every target: the reader returns (`Ok`, or an error) without panicking,
+//! and an error about the contents of a file names that file. Bounded time and memory are the
+//! fuzzer's to check (`-timeout`, `-rss_limit_mb` in `fuzz/run.sh`).
+//!
+//! Each target writes its input to files in a directory of its own (the readers take paths, as
+//! the tool does) and reads them with the options a user gets by default, except that pairs
+//! as short as 0.2 s are kept so that short inputs reach pair extraction.
+
+use std::collections::BTreeMap;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use crate::ingest::fleet::ros2_writer::{ACCEL, ODOMETRY, TRACKED_OBJECTS};
+use crate::ingest::fleet::{EGO_JSON_SCHEMA, OBJECTS_JSON_SCHEMA, file_descriptor_set};
+use crate::ingest::{IngestOptions, Input, read_input};
+use crate::{Error, Result};
+
+/// The targets, by name (the names of `fuzz/fuzz_targets/*.rs` and of the corpus folders).
+pub const TARGETS: [&str; 6] = ["mcap", "fleet", "highd", "pair_table", "parquet", "config"];
+
+/// Runs target `name` on `data`; panics where the property fails (that is the finding).
+pub fn run(name: &str, data: &[u8]) {
+    match name {
+        "mcap" => mcap(data),
+        "fleet" => fleet(data),
+        "highd" => highd(data),
+        "pair_table" => pair_table(data),
+        "parquet" => parquet(data),
+        "config" => config(data),
+        _ => panic!("no fuzz target `{name}` (targets: {TARGETS:?})"),
+    }
+}
+
+/// A directory of this process and thread for the target's files.
+fn scratch(target: &str) -> PathBuf {
+    let base = if Path::new("/dev/shm").is_dir() {
+        PathBuf::from("/dev/shm")
+    } else {
+        std::env::temp_dir()
+    };
+    let thread = format!("{:?}", std::thread::current().id());
+    let thread: String = thread.chars().filter(char::is_ascii_digit).collect();
+    let dir = base.join(format!(
+        "cf-scan-fuzz-{}-{thread}-{target}",
+        std::process::id()
+    ));
+    std::fs::create_dir_all(&dir).expect("scratch directory for fuzzing");
+    dir
+}
+
+fn write(path: &Path, data: &[u8]) {
+    std::fs::write(path, data).expect("scratch file for fuzzing");
+}
+
+fn options() -> IngestOptions {
+    let mut o = IngestOptions::default();
+    o.extract.min_duration_s = 0.2;
+    o
+}
+
+/// The property: an error about a file's contents names one of `files`.
+fn check<T>(what: &str, r: Result<T>, files: &[&Path]) {
+    let Err(e) = r else { return };
+    let named = |p: &Path| {
+        let msg = e.to_string();
+        msg.contains(&p.display().to_string())
+    };
+    let about_contents = !matches!(e, Error::Setting { .. });
+    if about_contents && !files.iter().any(|p| named(p)) {
+        panic!("{what}: an error that names no input file: {e}");
+    }
+}
+
+/// Raw bytes as an MCAP file: the record reader (strict and lenient) and the fleet reader.
+pub fn mcap(data: &[u8]) {
+    let dir = scratch("mcap");
+    let path = dir.join("log.mcap");
+    write(&path, data);
+    for strict in [false, true] {
+        let r = crate::ingest::mcap_file::read_mcap(&path, strict, &mut |m| {
+            // Touch what a consumer reads.
+            std::hint::black_box((m.channel.topic.len(), m.data.len(), m.log_time));
+            Ok(())
+        });
+        check("read_mcap", r, &[&path]);
+    }
+    let r = read_input(&Input::Mcap(path.clone()), &options());
+    check("read_input(mcap)", r, &[&path]);
+}
+
+/// The message layouts of [`fleet`]: schemas and channels as the writers of each format add
+/// them (cf-scan protobuf, cf-scan JSON, ROS 2 CDR in Autoware's topics).
+fn fleet_channels(
+    layout: u8,
+    w: &mut mcap::Writer<BufWriter<std::fs::File>>,
+) -> std::result::Result<Vec<u16>, mcap::McapError> {
+    let none = BTreeMap::new();
+    Ok(match layout % 3 {
+        0 => {
+            let fds = file_descriptor_set();
+            let s1 = w.add_schema("cf_scan.fleet.EgoState", "protobuf", &fds)?;
+            let s2 = w.add_schema("cf_scan.fleet.ObjectList", "protobuf", &fds)?;
+            vec![
+                w.add_channel(s1, "/ego/state", "protobuf", &none)?,
+                w.add_channel(s2, "/perception/objects", "protobuf", &none)?,
+            ]
+        }
+        1 => {
+            let s1 = w.add_schema(
+                "cf_scan.fleet.EgoState",
+                "jsonschema",
+                EGO_JSON_SCHEMA.as_bytes(),
+            )?;
+            let s2 = w.add_schema(
+                "cf_scan.fleet.ObjectList",
+                "jsonschema",
+                OBJECTS_JSON_SCHEMA.as_bytes(),
+            )?;
+            vec![
+                w.add_channel(s1, "/ego/state", "json", &none)?,
+                w.add_channel(s2, "/perception/objects", "json", &none)?,
+            ]
+        }
+        _ => {
+            let mut chan = |topic: &str, ty: &str, text: &str| {
+                let s = w.add_schema(ty, "ros2msg", text.as_bytes())?;
+                w.add_channel(s, topic, "cdr", &none)
+            };
+            vec![
+                chan(
+                    "/localization/kinematic_state",
+                    "nav_msgs/msg/Odometry",
+                    ODOMETRY,
+                )?,
+                chan(
+                    "/perception/object_recognition/tracking/objects",
+                    "autoware_perception_msgs/msg/TrackedObjects",
+                    TRACKED_OBJECTS,
+                )?,
+                chan(
+                    "/localization/acceleration",
+                    "geometry_msgs/msg/AccelWithCovarianceStamped",
+                    ACCEL,
+                )?,
+            ]
+        }
+    })
+}
+
+/// One message of a [`fleet`] input.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FleetMessage {
+    /// Index into the layout's channels (taken modulo their number).
+    pub channel: u8,
+    /// Log time step from the previous message, ms (negative: back in time).
+    pub dt_ms: i16,
+    pub data: Vec<u8>,
+}
+
+/// Splits a [`fleet`] input: byte 0 the layout, then per message the channel (1 byte), the
+/// time step (i16 LE), the length (u16 LE) and the payload (cut short at the end).
+pub fn parse_fleet(data: &[u8]) -> (u8, Vec<FleetMessage>) {
+    let Some((&layout, mut rest)) = data.split_first() else {
+        return (0, Vec::new());
+    };
+    let mut msgs = Vec::new();
+    while rest.len() >= 5 {
+        let channel = rest[0];
+        let dt_ms = i16::from_le_bytes([rest[1], rest[2]]);
+        let len = u16::from_le_bytes([rest[3], rest[4]]) as usize;
+        rest = &rest[5..];
+        let n = len.min(rest.len());
+        msgs.push(FleetMessage {
+            channel,
+            dt_ms,
+            data: rest[..n].to_vec(),
+        });
+        rest = &rest[n..];
+    }
+    (layout, msgs)
+}
+
+/// The inverse of [`parse_fleet`] (seed corpora are written with it).
+pub fn pack_fleet(layout: u8, msgs: &[FleetMessage]) -> Vec<u8> {
+    let mut out = vec![layout];
+    for m in msgs {
+        let n = m.data.len().min(u16::MAX as usize);
+        out.push(m.channel);
+        out.extend_from_slice(&m.dt_ms.to_le_bytes());
+        out.extend_from_slice(&(n as u16).to_le_bytes());
+        out.extend_from_slice(&m.data[..n]);
+    }
+    out
+}
+
+/// Writes the MCAP file of a [`fleet`] input (layout byte 3 and 4 of each 6: chunked, zstd).
+pub fn fleet_mcap(data: &[u8], path: &Path) {
+    let (layout, msgs) = parse_fleet(data);
+    let file = std::fs::File::create(path).expect("scratch file for fuzzing");
+    let compression = if layout / 3 % 2 == 1 {
+        Some(mcap::Compression::Zstd)
+    } else {
+        None
+    };
+    let mut w = mcap::WriteOptions::new()
+        .compression(compression)
+        .use_chunks(compression.is_some())
+        .create(BufWriter::new(file))
+        .expect("mcap writer");
+    let chans = fleet_channels(layout, &mut w).expect("fuzz channels");
+    let mut t: i64 = 1_000_000_000_000;
+    for (seq, m) in msgs.iter().enumerate() {
+        t = (t + m.dt_ms as i64 * 1_000_000).max(0);
+        let ch = chans[m.channel as usize % chans.len()];
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: seq as u32,
+                log_time: t as u64,
+                publish_time: t as u64,
+            },
+            &m.data,
+        )
+        .expect("mcap message");
+    }
+    w.finish().expect("mcap finish");
+}
+
+/// Messages of the three fleet layouts (protobuf, JSON, ROS 2 CDR) in a well-formed MCAP file:
+/// the message decoders, leader choice and pair building.
+pub fn fleet(data: &[u8]) {
+    let dir = scratch("fleet");
+    let path = dir.join("drive.mcap");
+    fleet_mcap(data, &path);
+    let r = read_input(&Input::Mcap(path.clone()), &options());
+    check("read_input(fleet)", r, &[&path]);
+}
+
+/// Splits `data` into `n` parts at the separator line `#--\n` (missing parts empty).
+fn split_parts(data: &[u8], n: usize) -> Vec<&[u8]> {
+    let sep = PART_SEPARATOR;
+    let mut parts = Vec::new();
+    let mut rest = data;
+    while parts.len() + 1 < n {
+        match rest.windows(sep.len()).position(|w| w == sep) {
+            Some(i) => {
+                parts.push(&rest[..i]);
+                rest = &rest[i + sep.len()..];
+            }
+            None => break,
+        }
+    }
+    parts.push(rest);
+    parts.resize(n, &[][..]);
+    parts
+}
+
+/// The separator of the parts of a [`highd`] input.
+pub const PART_SEPARATOR: &[u8] = b"#--\n";
+
+/// A highD recording: recordingMeta, tracksMeta and tracks CSV, separated by `#--` lines.
+pub fn highd(data: &[u8]) {
+    let dir = scratch("highd");
+    let parts = split_parts(data, 3);
+    let files = crate::ingest::highd::RecordingFiles {
+        number: "01".into(),
+        recording_meta: dir.join("01_recordingMeta.csv"),
+        tracks_meta: dir.join("01_tracksMeta.csv"),
+        tracks: dir.join("01_tracks.csv"),
+    };
+    write(&files.recording_meta, parts[0]);
+    write(&files.tracks_meta, parts[1]);
+    write(&files.tracks, parts[2]);
+    let r = read_input(&Input::Highd(files.clone()), &options());
+    check(
+        "read_input(highd)",
+        r,
+        &[&files.recording_meta, &files.tracks_meta, &files.tracks],
+    );
+}
+
+/// A pair table (CSV) of any of the known layouts.
+pub fn pair_table(data: &[u8]) {
+    let dir = scratch("pair_table");
+    let path = dir.join("pairs.csv");
+    write(&path, data);
+    let r = read_input(&Input::PairTable(path.clone()), &options());
+    check("read_input(pair table)", r, &[&path]);
+}
+
+/// A Parquet file as a frame table and as a subset for calibration.
+pub fn parquet(data: &[u8]) {
+    let dir = scratch("parquet");
+    let path = dir.join("frames.parquet");
+    write(&path, data);
+    let r = read_input(&Input::FrameTable(path.clone()), &options());
+    check("read_input(frame table)", r, &[&path]);
+    let r = crate::control::calibrate::read_subset(&path, None);
+    check("read_subset", r, &[&path]);
+}
+
+/// A JSON settings file; byte 0 says which: a model file (read, then one frame scored), a
+/// policy file, a pair-table mapping or a fleet field mapping.
+pub fn config(data: &[u8]) {
+    let Some((&which, text)) = data.split_first() else {
+        return;
+    };
+    let dir = scratch("config");
+    let path = dir.join("settings.json");
+    write(&path, text);
+    match which % 4 {
+        0 => {
+            let r = crate::model::GmrModel::read(&path).and_then(|m| {
+                let s = crate::intensity::Scorer::for_model(&m, Default::default())
+                    .map_err(|e| Error::input(&path, e.to_string()))?;
+                let x = vec![0.5; s.f.dx];
+                let both = crate::intensity::Which { js: true, w2: true };
+                let mut sc = crate::intensity::Scratch::default();
+                std::hint::black_box(s.score(&x, both, 1, &mut sc));
+                Ok(())
+            });
+            check("model", r, &[&path]);
+        }
+        1 => check(
+            "policy",
+            crate::control::policy::Policy::read(&path),
+            &[&path],
+        ),
+        2 => check(
+            "pair-table mapping",
+            crate::ingest::pair_table::ColumnMap::from_file(&path),
+            &[&path],
+        ),
+        _ => check(
+            "fleet field mapping",
+            crate::ingest::fleet::FieldMap::from_file(&path),
+            &[&path],
+        ),
+    }
+}
