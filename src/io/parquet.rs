@@ -84,29 +84,69 @@ impl BatchWriter {
 /// Reads every record batch of a Parquet file.
 pub fn read_batches(path: impl AsRef<Path>) -> Result<Vec<RecordBatch>> {
     let path = path.as_ref();
-    let file = File::open(path).map_err(|e| Error::io(path, e))?;
-    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
-        .and_then(|b| b.build())
-        .map_err(|e| Error::input(path, format!("not a readable Parquet file: {e}")))?;
-    reader
-        .collect::<std::result::Result<Vec<_>, _>>()
-        .map_err(|e| Error::input(path, format!("corrupt Parquet data: {e}")))
+    let reader = open_parquet(path)?;
+    caught(path, || {
+        reader
+            .build()
+            .map_err(|e| Error::input(path, format!("not a readable Parquet file: {e}")))?
+            .collect::<std::result::Result<Vec<_>, _>>()
+            .map_err(|e| Error::input(path, format!("corrupt Parquet data: {e}")))
+    })
 }
 
 /// Opens a Parquet file for reading (row groups, metadata).
 pub fn open_parquet(path: &Path) -> Result<ParquetRecordBatchReaderBuilder<File>> {
     let file = File::open(path).map_err(|e| Error::io(path, e))?;
-    ParquetRecordBatchReaderBuilder::try_new(file)
-        .map_err(|e| Error::input(path, format!("not a readable Parquet file: {e}")))
+    caught(path, || {
+        ParquetRecordBatchReaderBuilder::try_new(file)
+            .map_err(|e| Error::input(path, format!("not a readable Parquet file: {e}")))
+    })
 }
 
 /// The record batches of row group `i` of a Parquet file.
 pub fn read_row_group(path: &Path, i: usize) -> Result<Vec<RecordBatch>> {
-    let reader = open_parquet(path)?
-        .with_row_groups(vec![i])
-        .build()
-        .map_err(|e| Error::input(path, format!("not a readable Parquet file: {e}")))?;
-    reader
-        .collect::<std::result::Result<Vec<_>, _>>()
-        .map_err(|e| Error::input(path, format!("corrupt Parquet data: {e}")))
+    let reader = open_parquet(path)?;
+    caught(path, || {
+        reader
+            .with_row_groups(vec![i])
+            .build()
+            .map_err(|e| Error::input(path, format!("not a readable Parquet file: {e}")))?
+            .collect::<std::result::Result<Vec<_>, _>>()
+            .map_err(|e| Error::input(path, format!("corrupt Parquet data: {e}")))
+    })
+}
+
+std::thread_local! {
+    /// Set while [`caught`] runs on this thread: its panics are reported as errors, not printed.
+    static QUIET: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f`, turning a panic into an error that names `path`.
+///
+/// The parquet and arrow readers assume well-formed files in places: a corrupt embedded Arrow
+/// schema (an integer of bit width 0, a type `NONE`) panics in arrow-ipc's `fb_to_schema`
+/// (found by the `parquet` fuzz target). Their panics are caught here, and kept off stderr by a
+/// panic hook that stays silent on this thread while `f` runs and defers to the previous hook
+/// everywhere else.
+fn caught<T>(path: &Path, f: impl FnOnce() -> Result<T>) -> Result<T> {
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !QUIET.with(|q| q.get()) {
+                previous(info);
+            }
+        }));
+    });
+    let was = QUIET.with(|q| q.replace(true));
+    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    QUIET.with(|q| q.set(was));
+    r.unwrap_or_else(|p| {
+        let why = p
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| p.downcast_ref::<&str>().copied())
+            .unwrap_or("the reader failed");
+        Err(Error::input(path, format!("corrupt Parquet file: {why}")))
+    })
 }
