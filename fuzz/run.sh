@@ -46,7 +46,8 @@ for t in "${targets[@]}"; do
   execs="$(grep -oE '^#[0-9]+' "$log" | tail -1 | tr -d '#')"
   cov="$(grep -oE 'cov: [0-9]+' "$log" | tail -1 | cut -d' ' -f2)"
   found=0
-  for a in "$work/$t/art"/*; do
+  # Crashes only: an input that is slow or large is not replayed by `cargo test`.
+  for a in "$work/$t/art"/crash-*; do
     [ -e "$a" ] || continue
     cp "$a" "regressions/$t/$(basename "$a")"
     found=$((found + 1))

@@ -70,7 +70,7 @@ fn merged_partials_give_the_single_scan() {
             parts.reverse();
             let merged = merge(parts).unwrap();
             let out = tmp.path().join(format!("merged-{per:?}-{n}"));
-            let staging = Staging::new(&out, false).unwrap();
+            let staging = Staging::new(&out, false, &[]).unwrap();
             let run = RunInfo {
                 inputs: &inputs,
                 skipped: &resolved.skipped,

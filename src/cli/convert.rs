@@ -84,7 +84,11 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
     };
     let resolved = resolve(&a.inputs)?;
     // The logs appear in --out all at once, when every recording is converted.
-    let staging = Staging::new(&a.out, a.force)?;
+    let staging = Staging::new(
+        &a.out,
+        a.force,
+        &a.inputs.iter().map(PathBuf::as_path).collect::<Vec<_>>(),
+    )?;
     let pb = super::progress(quiet, resolved.inputs.len() as u64, "recordings");
     let mut files = 0usize;
     for input in &resolved.inputs {

@@ -32,9 +32,6 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
             a.out.display()
         )));
     }
-    if data.exists() {
-        std::fs::remove_dir_all(&data).map_err(|e| Error::io(&data, e))?;
-    }
     let synth = SynthOptions {
         recordings: a.recordings,
         minutes: a.minutes,
@@ -42,7 +39,7 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         ..SynthOptions::default()
     };
     let pb = super::progress(quiet, a.recordings as u64, "synth");
-    let staging = Staging::new(&data, false)?;
+    let staging = Staging::new(&data, opts.force, &[])?;
     let recs = generate(&staging.dir, &synth, |i| pb.set_position(i as u64))?;
     staging.commit()?;
     pb.finish_and_clear();

@@ -153,7 +153,10 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
     let spec = model.spec();
     let scorer = Scorer::for_model(&model, a.js.method(a.seed.seed))
         .map_err(|e| Error::input(&a.model, e.to_string()))?;
-    let staging = Staging::new(&a.out, a.force)?;
+    let mut reads: Vec<&std::path::Path> = a.inputs.iter().map(|p| p.as_path()).collect();
+    reads.push(&a.model);
+    reads.extend([&a.int, &a.non, &a.rand, &a.policy_dir].into_iter().flatten().map(|p| p.as_path()));
+    let staging = Staging::new(&a.out, a.force, &reads)?;
 
     // The pairs asked for, in the order asked (or input order).
     let resolved = resolve(&a.inputs)?;

@@ -53,7 +53,7 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
     };
     let pb = super::progress(quiet, a.recordings as u64, "recordings");
     // The recordings appear in --out all at once, when every one is written.
-    let staging = Staging::new(&a.out, a.force)?;
+    let staging = Staging::new(&a.out, a.force, &[])?;
     let mut recs = generate(&staging.dir, &opts, |i| pb.set_position(i as u64))?;
     staging.commit()?;
     for r in &mut recs {

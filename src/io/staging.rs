@@ -6,10 +6,16 @@
 //! directories (Linux `renameat2(RENAME_EXCHANGE)`) after which the old one is removed. At every
 //! moment the output path holds the old directory or the complete new one, whatever kills the
 //! process; a killed run leaves only its staging directory beside the output, which the next
-//! run there removes once its process is gone.
+//! run there removes once its process is gone (each run holds an `flock` on its staging
+//! directory's marker, so a run of another PID namespace or host sharing the file system is
+//! never taken for a dead one).
 //!
 //! `force` replaces only directories that cf-scan wrote (they hold the marker file
-//! [`MARKER`]): a directory with other files in it is refused, never deleted.
+//! [`MARKER`], checked again at the exchange), and never one that holds a file the run reads.
+//! Two cases are not atomic: an output directory that is a mount point (a container's volume)
+//! cannot be renamed, so the run stages inside it and moves its entries in at the end; and a
+//! file system without an exchanging rename (NFS, many FUSE ones) gets two renames, between
+//! which the output path is briefly absent.
 
 use std::path::{Path, PathBuf};
 
@@ -37,15 +43,32 @@ pub struct Staging {
     pub dir: PathBuf,
     /// Replace an existing output directory of cf-scan.
     force: bool,
+    /// `out` is a mount point: `dir` is inside it and its entries are moved in at commit.
+    inside: bool,
+    /// The marker of `dir`, held locked while this run lives (see [`Staging::sweep`]).
+    _lock: std::fs::File,
     committed: bool,
 }
 
 impl Staging {
     /// Starts writing `out`: refused if it exists and is not a directory, if it is a non-empty
-    /// directory and not `force`, and if it holds files without cf-scan's [`MARKER`].
-    pub fn new(out: &Path, force: bool) -> Result<Staging> {
-        if out.exists() {
+    /// directory and not `force`, if it holds files without cf-scan's [`MARKER`], and, with
+    /// `force`, if one of `reads` (the files and directories the run reads) lies inside it.
+    pub fn new(out: &Path, force: bool, reads: &[&Path]) -> Result<Staging> {
+        // An existing output is named by its real path: a symlink is followed (the link stays),
+        // `.` and `dir/.` are the directory itself.
+        let out = if out.exists() {
+            std::fs::canonicalize(out).map_err(|e| Error::io(out, e))?
+        } else {
+            out.to_path_buf()
+        };
+        let out = out.as_path();
+        let exists = out.exists();
+        if exists {
             Self::check_existing(out, force)?;
+            if force {
+                Self::check_reads_outside(out, reads)?;
+            }
         }
         let name = out
             .file_name()
@@ -60,23 +83,40 @@ impl Staging {
         if let Some(parent) = parent {
             std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
         }
-        Self::sweep(parent.unwrap_or(Path::new(".")), &name);
-        let dir = out.with_file_name(format!(".{name}{STAGING_TAG}{}", super::unique_suffix()));
-        std::fs::create_dir(&dir).map_err(|e| Error::io(&dir, e))?;
-        let s = Staging {
-            out: out.to_path_buf(),
-            dir,
-            force,
-            committed: false,
+        let parent = parent.unwrap_or(Path::new("."));
+        let inside = exists && is_mount_point(out, parent);
+        let (home, prefix) = if inside {
+            (out, STAGING_TAG.to_string())
+        } else {
+            (parent, format!(".{name}{STAGING_TAG}"))
         };
-        let marker = s.dir.join(MARKER);
+        Self::sweep(home, &prefix);
+        let dir = home.join(format!("{prefix}{}", super::unique_suffix()));
+        std::fs::create_dir(&dir).map_err(|e| Error::io(&dir, e))?;
+        let marker = dir.join(MARKER);
         // The same bytes for every output of a version (merged and single scans compare equal).
         let text = format!(
             "This directory is an output of cf-scan {}: `--force` may replace it as a whole.\n",
             env!("CARGO_PKG_VERSION")
         );
-        std::fs::write(&marker, text).map_err(|e| Error::io(&marker, e))?;
-        Ok(s)
+        let written = std::fs::write(&marker, text)
+            .and_then(|()| std::fs::File::open(&marker))
+            .and_then(|f| lock(&f, true).map(|_| f));
+        let lock = match written {
+            Ok(f) => f,
+            Err(e) => {
+                let _ = std::fs::remove_dir_all(&dir);
+                return Err(Error::io(&marker, e));
+            }
+        };
+        Ok(Staging {
+            out: out.to_path_buf(),
+            dir,
+            force,
+            inside,
+            _lock: lock,
+            committed: false,
+        })
     }
 
     /// An existing `out` must be a directory, and empty unless `force`; with `force`, one that
@@ -107,27 +147,52 @@ impl Staging {
         Ok(())
     }
 
-    /// Removes the staging directories of `name` in `parent` left by processes that are gone
-    /// (killed runs). Linux only (it asks /proc whether the process lives); best effort.
-    fn sweep(parent: &Path, name: &str) {
-        let proc = Path::new("/proc/self");
-        if !proc.exists() {
-            return;
+    /// With `force`: none of `reads` may lie inside `out`, which is replaced as a whole.
+    fn check_reads_outside(out: &Path, reads: &[&Path]) -> Result<()> {
+        for r in reads {
+            if let Ok(real) = std::fs::canonicalize(r)
+                && real.starts_with(out)
+            {
+                return Err(Error::Output {
+                    path: r.to_path_buf(),
+                    msg: format!(
+                        "is read by this run and lies inside the output directory {}, which \
+                         `force` replaces as a whole: write the output elsewhere",
+                        out.display()
+                    ),
+                });
+            }
         }
-        let prefix = format!(".{name}{STAGING_TAG}");
-        let Ok(rd) = std::fs::read_dir(parent) else {
+        Ok(())
+    }
+
+    /// Removes the staging directories in `home` whose names start with `prefix` and end in a
+    /// staging suffix, and whose run is gone: nobody holds the lock on their marker. Best
+    /// effort; a directory without a marker (another version's) is left alone.
+    fn sweep(home: &Path, prefix: &str) {
+        let Ok(rd) = std::fs::read_dir(home) else {
             return;
         };
         for e in rd.flatten() {
             let file = e.file_name().to_string_lossy().to_string();
-            let Some(rest) = file.strip_prefix(&prefix) else {
+            let Some(rest) = file.strip_prefix(prefix) else {
                 continue;
             };
-            let pid = rest.split('-').next().and_then(|p| p.parse::<u32>().ok());
-            if let Some(pid) = pid
-                && pid != std::process::id()
-                && !Path::new(&format!("/proc/{pid}")).exists()
-            {
+            // pid-nanos(hex)-counter, exactly (an output named `a.cf-scan-staging-7-x` is no
+            // staging directory of `a`).
+            let parts: Vec<&str> = rest.split('-').collect();
+            let suffix = parts.len() == 3
+                && parts[0].chars().all(|c| c.is_ascii_digit())
+                && parts[1].chars().all(|c| c.is_ascii_hexdigit())
+                && parts[2].chars().all(|c| c.is_ascii_digit())
+                && parts.iter().all(|p| !p.is_empty());
+            if !suffix {
+                continue;
+            }
+            let Ok(f) = std::fs::File::open(e.path().join(MARKER)) else {
+                continue;
+            };
+            if lock(&f, false).is_ok() {
                 let _ = std::fs::remove_dir_all(e.path());
             }
         }
@@ -135,10 +200,22 @@ impl Staging {
 
     /// Puts the staged directory in place (see the module's doc).
     pub fn commit(mut self) -> Result<()> {
+        if self.inside {
+            self.move_entries_in()?;
+            self.committed = true;
+            return Ok(());
+        }
         match std::fs::rename(&self.dir, &self.out) {
             Ok(()) => {}
             // The output exists and is not empty (ENOTEMPTY, or EEXIST on some systems).
             Err(e) if self.force && self.out.is_dir() => {
+                // Still cf-scan's? (It may have been replaced while the run went on.)
+                if !self.out.join(MARKER).is_file() {
+                    return Err(Error::OutputDir {
+                        path: self.out.clone(),
+                        why: NOT_OURS,
+                    });
+                }
                 exchange(&self.dir, &self.out).map_err(|e2| Error::Output {
                     path: self.out.clone(),
                     msg: format!("could not be replaced ({e}; {e2})"),
@@ -163,9 +240,56 @@ impl Staging {
         self.committed = true;
         Ok(())
     }
+
+    /// A mount point's commit: every staged entry replaces the one of its name.
+    fn move_entries_in(&self) -> Result<()> {
+        for e in std::fs::read_dir(&self.dir).map_err(|e| Error::io(&self.dir, e))? {
+            let e = e.map_err(|e| Error::io(&self.dir, e))?;
+            let to = self.out.join(e.file_name());
+            if to.is_dir() {
+                std::fs::remove_dir_all(&to).map_err(|er| Error::io(&to, er))?;
+            }
+            std::fs::rename(e.path(), &to).map_err(|er| Error::io(&to, er))?;
+        }
+        std::fs::remove_dir(&self.dir).map_err(|e| Error::io(&self.dir, e))
+    }
 }
 
-/// Swaps two directories in one step.
+/// Whether `dir` is on another file system than `parent` (a mount point).
+#[cfg(unix)]
+fn is_mount_point(dir: &Path, parent: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (std::fs::metadata(dir), std::fs::metadata(parent)) {
+        (Ok(a), Ok(b)) => a.dev() != b.dev(),
+        _ => false,
+    }
+}
+
+#[cfg(not(unix))]
+fn is_mount_point(_dir: &Path, _parent: &Path) -> bool {
+    false
+}
+
+/// An exclusive `flock` on `f`, waiting for it or not.
+#[cfg(unix)]
+fn lock(f: &std::fs::File, wait: bool) -> std::io::Result<()> {
+    use std::os::unix::io::AsRawFd;
+    let op = libc::LOCK_EX | if wait { 0 } else { libc::LOCK_NB };
+    // SAFETY: the descriptor belongs to `f`, which outlives the call.
+    if unsafe { libc::flock(f.as_raw_fd(), op) } == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+#[cfg(not(unix))]
+fn lock(_f: &std::fs::File, wait: bool) -> std::io::Result<()> {
+    // No lock: a staging directory is never taken for a dead run's.
+    if wait { Ok(()) } else { Err(std::io::Error::other("no flock")) }
+}
+
+/// Swaps two directories in one step where the file system can; else with two renames.
 #[cfg(target_os = "linux")]
 fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
     use std::ffi::CString;
@@ -188,16 +312,23 @@ fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
         )
     };
     if r == 0 {
-        Ok(())
-    } else {
-        Err(std::io::Error::last_os_error())
+        return Ok(());
+    }
+    let e = std::io::Error::last_os_error();
+    match e.raw_os_error() {
+        // No exchanging rename on this file system or kernel.
+        Some(libc::EINVAL | libc::ENOSYS | libc::EOPNOTSUPP) => two_renames(a, b),
+        _ => Err(e),
     }
 }
 
-/// Swaps two directories: two renames, with a moment in between where `b` does not exist
-/// (systems without an exchanging rename).
 #[cfg(not(target_os = "linux"))]
 fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
+    two_renames(a, b)
+}
+
+/// Swaps two directories with two renames; `b` is absent for a moment in between.
+fn two_renames(a: &Path, b: &Path) -> std::io::Result<()> {
     let tmp = b.with_file_name(format!(
         ".{}{STAGING_TAG}{}",
         b.file_name().unwrap_or_default().to_string_lossy(),
@@ -237,7 +368,7 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let out = tmp.path().join("part");
         let write = |force: bool, text: &str| -> Result<()> {
-            let s = Staging::new(&out, force)?;
+            let s = Staging::new(&out, force, &[])?;
             std::fs::write(s.dir.join("a.txt"), text).unwrap();
             s.commit()
         };
@@ -255,7 +386,7 @@ mod tests {
         for force in [false, true] {
             let empty = tmp.path().join(format!("empty-{force}"));
             std::fs::create_dir(&empty).unwrap();
-            let s = Staging::new(&empty, force).unwrap();
+            let s = Staging::new(&empty, force, &[]).unwrap();
             std::fs::write(s.dir.join("b.txt"), "b").unwrap();
             s.commit().unwrap();
             assert_eq!(names(&empty), [MARKER, "b.txt"]);
@@ -264,8 +395,8 @@ mod tests {
         // force the last one's whole directory stands.
         for force in [false, true] {
             let o2 = tmp.path().join(format!("race-{force}"));
-            let a = Staging::new(&o2, force).unwrap();
-            let b = Staging::new(&o2, force).unwrap();
+            let a = Staging::new(&o2, force, &[]).unwrap();
+            let b = Staging::new(&o2, force, &[]).unwrap();
             std::fs::write(a.dir.join("a.txt"), "a").unwrap();
             std::fs::write(b.dir.join("b.txt"), "b").unwrap();
             a.commit().unwrap();
@@ -274,7 +405,7 @@ mod tests {
             std::fs::remove_dir_all(&o2).unwrap();
         }
         // Dropped without commit: nothing changes.
-        let s = Staging::new(&out, true).unwrap();
+        let s = Staging::new(&out, true, &[]).unwrap();
         std::fs::write(s.dir.join("a.txt"), "four").unwrap();
         drop(s);
         assert_eq!(std::fs::read_to_string(out.join("a.txt")).unwrap(), "three");
@@ -287,33 +418,58 @@ mod tests {
         let out = tmp.path().join("mine");
         std::fs::create_dir(&out).unwrap();
         std::fs::write(out.join("notes.txt"), "a user's file").unwrap();
-        let e = Staging::new(&out, true).err().expect("refused");
+        let e = Staging::new(&out, true, &[]).err().expect("refused");
         assert!(e.to_string().contains(NOT_OURS), "{e}");
         assert_eq!(names(&out), ["notes.txt"]);
         assert_eq!(names(tmp.path()), ["mine"]);
         // A file where the directory should be.
         let f = tmp.path().join("file");
         std::fs::write(&f, "x").unwrap();
-        assert!(Staging::new(&f, true).is_err());
+        assert!(Staging::new(&f, true, &[]).is_err());
     }
 
     #[test]
-    fn staging_of_gone_processes_is_swept() {
+    fn staging_of_gone_runs_is_swept() {
         let tmp = tempfile::tempdir().unwrap();
         let out = tmp.path().join("out");
-        // A killed run's staging directory (no process has pid 2^22 + 1 > pid_max's default)
-        // and a live one's (this process).
-        let dead = tmp.path().join(format!(".out{STAGING_TAG}4194305-1-0"));
-        let live = tmp
-            .path()
-            .join(format!(".out{STAGING_TAG}{}-2-0", std::process::id()));
-        for d in [&dead, &live] {
-            std::fs::create_dir(d).unwrap();
-            std::fs::write(d.join("frames.parquet"), "half").unwrap();
-        }
-        let s = Staging::new(&out, false).unwrap();
-        s.commit().unwrap();
+        // A killed run's staging directory: its marker is locked by nobody.
+        let dead = tmp.path().join(format!(".out{STAGING_TAG}4194305-1a-0"));
+        std::fs::create_dir(&dead).unwrap();
+        std::fs::write(dead.join(MARKER), "x").unwrap();
+        // A live run's (whatever its pid says), and a directory that only looks like one.
+        let live = Staging::new(&out, false, &[]).unwrap();
+        let other = tmp.path().join(format!(".out{STAGING_TAG}7-x"));
+        std::fs::create_dir(&other).unwrap();
+        std::fs::write(other.join(MARKER), "x").unwrap();
+        let s = Staging::new(&out, false, &[]).unwrap();
         assert!(!dead.exists());
-        assert!(live.exists());
+        assert!(live.dir.exists());
+        assert!(other.exists());
+        s.commit().unwrap();
+        assert!(live.commit().is_err());
+    }
+
+    #[test]
+    fn force_never_replaces_what_the_run_reads() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("logs");
+        let s = Staging::new(&out, false, &[]).unwrap();
+        std::fs::write(s.dir.join("a.mcap"), "log").unwrap();
+        s.commit().unwrap();
+        let input = out.join("a.mcap");
+        let e = Staging::new(&out, true, &[&input]).err().expect("refused");
+        assert!(e.to_string().contains("lies inside the output directory"), "{e}");
+        assert!(input.exists());
+        // Through a symlink and `dir/.`: the same directory.
+        let link = tmp.path().join("link");
+        std::os::unix::fs::symlink(&out, &link).unwrap();
+        assert!(Staging::new(&link, true, &[&input]).is_err());
+        assert!(Staging::new(&out.join("."), true, &[&input]).is_err());
+        // A forced replace through the link keeps the link and replaces its target.
+        let s = Staging::new(&link, true, &[]).unwrap();
+        std::fs::write(s.dir.join("b.mcap"), "new").unwrap();
+        s.commit().unwrap();
+        assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
+        assert_eq!(names(&out), [MARKER, "b.mcap"]);
     }
 }

@@ -164,6 +164,15 @@ const OUTPUTS: [&str; 8] = [
     "summary.json",
 ];
 
+/// The paths a scan reads: its inputs and its model file.
+pub(crate) fn reads_of<'a>(inputs: &'a [PathBuf], opts: &'a ScanOptions) -> Vec<&'a Path> {
+    let mut v: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+    if let ModelSource::File(m) = &opts.model {
+        v.push(m);
+    }
+    v
+}
+
 /// Runs a scan of `inputs` into `out`: read → train → score and summarise → merge → sample
 /// and statistics → write, each stage a function of this module's submodules.
 pub fn scan(
@@ -173,7 +182,7 @@ pub fn scan(
     progress: &dyn Progress,
 ) -> Result<ScanReport> {
     check_fractions(&opts.fractions)?;
-    let staging = Staging::new(out, opts.force)?;
+    let staging = Staging::new(out, opts.force, &reads_of(inputs, opts))?;
     let dir = staging.dir.clone();
     let t_all = Instant::now();
     let mut stages: Vec<(String, f64)> = Vec::new();

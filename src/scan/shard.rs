@@ -297,7 +297,7 @@ pub fn scan_shard(
         .iter()
         .map(|i| i.path().display().to_string())
         .collect();
-    let staging = Staging::new(&out, opts.force)?;
+    let staging = Staging::new(&out, opts.force, &super::reads_of(inputs, opts))?;
     let dir = staging.dir.clone();
     let mine: Vec<_> = resolved
         .inputs
@@ -717,7 +717,11 @@ pub fn merge_parts(
         .first()
         .ok_or_else(|| Error::Data("no shard's partial to merge".into()))?;
     // The output directory is checked before the partials are read.
-    let staging = Staging::new(out, force)?;
+    let staging = Staging::new(
+        out,
+        force,
+        &parts.iter().map(PathBuf::as_path).collect::<Vec<_>>(),
+    )?;
     let model_path = first.join("model.json");
     let model_bytes = std::fs::read(&model_path).map_err(|e| Error::io(&model_path, e))?;
     let model = GmrModel::read(&model_path)?;

@@ -91,7 +91,11 @@ pub fn study(
     if o.test_pairs == 0 {
         return Err(Error::setting("test_pairs", "must be at least 1"));
     }
-    let staging = Staging::new(out, o.force)?;
+    let staging = Staging::new(
+        out,
+        o.force,
+        &inputs.iter().map(PathBuf::as_path).collect::<Vec<_>>(),
+    )?;
     let dir = staging.dir.clone();
     let dt = 1.0 / o.ingest.extract.rate_hz;
 
