@@ -138,7 +138,10 @@ fn kill_at_random_moments(
         expect.retain(|n| out.file_name().is_none_or(|o| n != o.to_str().unwrap()));
         assert_eq!(now, expect, "{what}: files left beside the output");
     }
-    assert!(killed >= 1, "{what}: none of {n} runs was killed before it ended");
+    assert!(
+        killed >= 1,
+        "{what}: none of {n} runs was killed before it ended"
+    );
     // The next complete run removes what the killed ones left.
     let o = Command::new(env!("CARGO_BIN_EXE_cf-scan"))
         .args(&forced)

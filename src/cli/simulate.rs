@@ -155,7 +155,12 @@ pub fn run(a: Args, quiet: bool) -> Result<()> {
         .map_err(|e| Error::input(&a.model, e.to_string()))?;
     let mut reads: Vec<&std::path::Path> = a.inputs.iter().map(|p| p.as_path()).collect();
     reads.push(&a.model);
-    reads.extend([&a.int, &a.non, &a.rand, &a.policy_dir].into_iter().flatten().map(|p| p.as_path()));
+    reads.extend(
+        [&a.int, &a.non, &a.rand, &a.policy_dir]
+            .into_iter()
+            .flatten()
+            .map(|p| p.as_path()),
+    );
     let staging = Staging::new(&a.out, a.force, &reads)?;
 
     // The pairs asked for, in the order asked (or input order).

@@ -286,7 +286,11 @@ fn lock(f: &std::fs::File, wait: bool) -> std::io::Result<()> {
 #[cfg(not(unix))]
 fn lock(_f: &std::fs::File, wait: bool) -> std::io::Result<()> {
     // No lock: a staging directory is never taken for a dead run's.
-    if wait { Ok(()) } else { Err(std::io::Error::other("no flock")) }
+    if wait {
+        Ok(())
+    } else {
+        Err(std::io::Error::other("no flock"))
+    }
 }
 
 /// Swaps two directories in one step where the file system can; else with two renames.
@@ -458,7 +462,10 @@ mod tests {
         s.commit().unwrap();
         let input = out.join("a.mcap");
         let e = Staging::new(&out, true, &[&input]).err().expect("refused");
-        assert!(e.to_string().contains("lies inside the output directory"), "{e}");
+        assert!(
+            e.to_string().contains("lies inside the output directory"),
+            "{e}"
+        );
         assert!(input.exists());
         // Through a symlink and `dir/.`: the same directory.
         let link = tmp.path().join("link");
@@ -469,7 +476,12 @@ mod tests {
         let s = Staging::new(&link, true, &[]).unwrap();
         std::fs::write(s.dir.join("b.mcap"), "new").unwrap();
         s.commit().unwrap();
-        assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
+        assert!(
+            std::fs::symlink_metadata(&link)
+                .unwrap()
+                .file_type()
+                .is_symlink()
+        );
         assert_eq!(names(&out), [MARKER, "b.mcap"]);
     }
 }
