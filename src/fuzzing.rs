@@ -15,8 +15,9 @@ use std::collections::BTreeMap;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
+use crate::ingest::fleet::file_descriptor_set;
 use crate::ingest::fleet::ros2_writer::{ACCEL, ODOMETRY, TRACKED_OBJECTS};
-use crate::ingest::fleet::{EGO_JSON_SCHEMA, OBJECTS_JSON_SCHEMA, file_descriptor_set};
+use crate::ingest::fleet::writer::{Encoding, add_channels};
 use crate::ingest::{IngestOptions, Input, read_input};
 use crate::{Error, Result};
 
@@ -101,30 +102,14 @@ fn fleet_channels(
 ) -> std::result::Result<Vec<u16>, mcap::McapError> {
     let none = BTreeMap::new();
     Ok(match layout % 3 {
+        // cf-scan's own layouts exactly as `convert` writes them.
         0 => {
-            let fds = file_descriptor_set();
-            let s1 = w.add_schema("cf_scan.fleet.EgoState", "protobuf", &fds)?;
-            let s2 = w.add_schema("cf_scan.fleet.ObjectList", "protobuf", &fds)?;
-            vec![
-                w.add_channel(s1, "/ego/state", "protobuf", &none)?,
-                w.add_channel(s2, "/perception/objects", "protobuf", &none)?,
-            ]
+            let (ego, objects) = add_channels(w, Encoding::Protobuf, &file_descriptor_set())?;
+            vec![ego, objects]
         }
         1 => {
-            let s1 = w.add_schema(
-                "cf_scan.fleet.EgoState",
-                "jsonschema",
-                EGO_JSON_SCHEMA.as_bytes(),
-            )?;
-            let s2 = w.add_schema(
-                "cf_scan.fleet.ObjectList",
-                "jsonschema",
-                OBJECTS_JSON_SCHEMA.as_bytes(),
-            )?;
-            vec![
-                w.add_channel(s1, "/ego/state", "json", &none)?,
-                w.add_channel(s2, "/perception/objects", "json", &none)?,
-            ]
+            let (ego, objects) = add_channels(w, Encoding::Json, &[])?;
+            vec![ego, objects]
         }
         _ => {
             let mut chan = |topic: &str, ty: &str, text: &str| {

@@ -208,7 +208,7 @@ pub fn convert_recording(rec: &Recording, dir: &Path, layout: LogLayout) -> Resu
 }
 
 /// Adds the two schemas and channels of `encoding`; returns the ego and object channel ids.
-fn add_channels(
+pub(crate) fn add_channels(
     w: &mut mcap::Writer<BufWriter<std::fs::File>>,
     encoding: Encoding,
     fds: &[u8],
