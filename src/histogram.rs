@@ -247,50 +247,57 @@ impl HistogramSet {
     /// The long-form rows of `schemas/histograms.md`: per score, per group, the underflow, each
     /// bin and the overflow.
     pub fn long_rows(&self) -> Vec<LongRow<'_>> {
-        let mut rows = Vec::new();
-        for (i, (name, bins, unit)) in self.scores.iter().enumerate() {
-            let scale = match bins.scale {
-                Scale::Linear => "linear",
-                Scale::Log => "log",
-            };
-            for (g, hs) in &self.groups {
-                let (source, recording) = match g {
-                    Group::All => ("", ""),
-                    Group::Source(s) => (s.as_str(), ""),
-                    Group::Recording(s, r) => (s.as_str(), r.as_str()),
+        self.rows().collect()
+    }
+
+    /// The rows of [`HistogramSet::long_rows`] one at a time: a scan of 30,000 fleet logs has
+    /// 60,000 groups, whose 24 million rows took 2 GB when collected before writing.
+    pub fn rows(&self) -> impl Iterator<Item = LongRow<'_>> {
+        self.scores
+            .iter()
+            .enumerate()
+            .flat_map(move |(i, (name, bins, unit))| {
+                let scale = match bins.scale {
+                    Scale::Linear => "linear",
+                    Scale::Log => "log",
                 };
-                let h = &hs[i];
-                let n = bins.len();
-                let row = |bin: String, lo: f64, hi: f64, count: u64| LongRow {
-                    score: name,
-                    unit,
-                    scale,
-                    level: g.level(),
-                    source,
-                    recording,
-                    bin,
-                    lo,
-                    hi,
-                    count,
-                };
-                rows.push(row(
-                    "under".into(),
-                    f64::NEG_INFINITY,
-                    bins.edges[0],
-                    h.underflow,
-                ));
-                for b in 0..n {
-                    rows.push(row(
-                        b.to_string(),
-                        bins.edges[b],
-                        bins.edges[b + 1],
-                        h.counts[b],
-                    ));
-                }
-                rows.push(row("over".into(), bins.edges[n], f64::INFINITY, h.overflow));
-            }
-        }
-        rows
+                self.groups.iter().flat_map(move |(g, hs)| {
+                    let (source, recording) = match g {
+                        Group::All => ("", ""),
+                        Group::Source(s) => (s.as_str(), ""),
+                        Group::Recording(s, r) => (s.as_str(), r.as_str()),
+                    };
+                    let h = &hs[i];
+                    let n = bins.len();
+                    let row = move |bin: String, lo: f64, hi: f64, count: u64| LongRow {
+                        score: name,
+                        unit,
+                        scale,
+                        level: g.level(),
+                        source,
+                        recording,
+                        bin,
+                        lo,
+                        hi,
+                        count,
+                    };
+                    std::iter::once(row(
+                        "under".into(),
+                        f64::NEG_INFINITY,
+                        bins.edges[0],
+                        h.underflow,
+                    ))
+                    .chain((0..n).map(move |b| {
+                        row(b.to_string(), bins.edges[b], bins.edges[b + 1], h.counts[b])
+                    }))
+                    .chain(std::iter::once(row(
+                        "over".into(),
+                        bins.edges[n],
+                        f64::INFINITY,
+                        h.overflow,
+                    )))
+                })
+            })
     }
 
     /// Writes the long-form CSV described in `schemas/histograms.md`.
@@ -299,7 +306,7 @@ impl HistogramSet {
         let mut w = std::io::BufWriter::new(handle);
         let io = |e| Error::io(path, e);
         writeln!(w, "score,unit,scale,level,source,recording,bin,lo,hi,count").map_err(io)?;
-        for r in self.long_rows() {
+        for r in self.rows() {
             writeln!(
                 w,
                 "{},{},{},{},{},{},{},{},{},{}",

@@ -7,12 +7,20 @@ use std::path::Path;
 use arrow::array::RecordBatch;
 use arrow::datatypes::SchemaRef;
 use parquet::arrow::ArrowWriter;
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::arrow::arrow_reader::{
+    ArrowReaderMetadata, ArrowReaderOptions, ParquetRecordBatchReaderBuilder,
+};
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::properties::WriterProperties;
 
 use crate::io::AtomicFile;
 use crate::{Error, Result};
+
+/// Rows per row group of a [`BatchWriter`] without `group_per_flush`. A writer holds its row
+/// group in memory until the group is complete, and a scan writes its nine subsets at once, so
+/// parquet's default of 1 Mi rows would let them hold up to 9 Mi rows; 64 Ki rows of a subset
+/// are about 8 MB, and still large enough for readers to scan efficiently.
+pub const ROWS_PER_GROUP: usize = 64 * 1024;
 
 /// Streams record batches of one schema into a Parquet file that appears only on
 /// [`BatchWriter::finish`].
@@ -40,9 +48,11 @@ impl BatchWriter {
         let mut props = WriterProperties::builder().set_compression(Compression::ZSTD(
             ZstdLevel::try_new(3).expect("valid level"),
         ));
-        if group_per_flush {
-            props = props.set_max_row_group_row_count(None);
-        }
+        props = props.set_max_row_group_row_count(if group_per_flush {
+            None
+        } else {
+            Some(ROWS_PER_GROUP)
+        });
         let props = props.build();
         let writer = ArrowWriter::try_new(handle, schema, Some(props))
             .map_err(|e| Error::output(file.dest(), e))?;
@@ -103,17 +113,62 @@ pub fn open_parquet(path: &Path) -> Result<ParquetRecordBatchReaderBuilder<File>
     })
 }
 
-/// The record batches of row group `i` of a Parquet file.
+/// The record batches of row group `i` of a Parquet file (parses the footer: to read many row
+/// groups of one file, open it once as a [`ParquetFile`]).
 pub fn read_row_group(path: &Path, i: usize) -> Result<Vec<RecordBatch>> {
-    let reader = open_parquet(path)?;
-    caught(path, || {
-        reader
-            .with_row_groups(vec![i])
-            .build()
-            .map_err(|e| Error::input(path, format!("not a readable Parquet file: {e}")))?
-            .collect::<std::result::Result<Vec<_>, _>>()
-            .map_err(|e| Error::input(path, format!("corrupt Parquet data: {e}")))
-    })
+    ParquetFile::open(path)?.row_group(i)
+}
+
+/// A Parquet file whose footer has been parsed once, read one row group at a time.
+///
+/// The footer holds every row group's metadata, so it grows with the row groups: a frame table
+/// of 30,000 inputs has a footer of several MB. Parsing it again for every row group made
+/// reading such a table back quadratic (700 reads of the whole file's worth of footers in a
+/// 10 GB fleet scan); here it is parsed once and shared by every read.
+#[derive(Debug, Clone)]
+pub struct ParquetFile {
+    path: std::path::PathBuf,
+    meta: ArrowReaderMetadata,
+}
+
+impl ParquetFile {
+    /// Opens `path` and parses its footer.
+    pub fn open(path: &Path) -> Result<Self> {
+        let file = File::open(path).map_err(|e| Error::io(path, e))?;
+        let meta = caught(path, || {
+            ArrowReaderMetadata::load(&file, ArrowReaderOptions::default())
+                .map_err(|e| Error::input(path, format!("not a readable Parquet file: {e}")))
+        })?;
+        Ok(ParquetFile {
+            path: path.to_path_buf(),
+            meta,
+        })
+    }
+
+    /// Row groups in the file.
+    pub fn row_groups(&self) -> usize {
+        self.meta.metadata().num_row_groups()
+    }
+
+    /// The record batches of row group `i`.
+    pub fn row_group(&self, i: usize) -> Result<Vec<RecordBatch>> {
+        let path = self.path.as_path();
+        if i >= self.row_groups() {
+            return Err(Error::input(
+                path,
+                format!("no row group {i}: the file has {}", self.row_groups()),
+            ));
+        }
+        let file = File::open(path).map_err(|e| Error::io(path, e))?;
+        caught(path, || {
+            ParquetRecordBatchReaderBuilder::new_with_metadata(file, self.meta.clone())
+                .with_row_groups(vec![i])
+                .build()
+                .map_err(|e| Error::input(path, format!("not a readable Parquet file: {e}")))?
+                .collect::<std::result::Result<Vec<_>, _>>()
+                .map_err(|e| Error::input(path, format!("corrupt Parquet data: {e}")))
+        })
+    }
 }
 
 std::thread_local! {

@@ -1,15 +1,15 @@
 //! The frame table on disk (`schemas/frames.md`): one Parquet row group per group of pairs
 //! written, so that later stages can read it back one input at a time.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use super::{Pair, batches_to_pairs, frame_schema, pairs_to_batch};
 use crate::Result;
-use crate::io::{BatchWriter, open_parquet, read_batches, read_row_group};
+use crate::io::{BatchWriter, ParquetFile, open_parquet, read_batches};
 
 /// Writes the frame table (see `schemas/frames.md`) one group of pairs at a time, e.g. one
 /// recording at a time: each [`FrameWriter::write`] is one Parquet row group, which
-/// [`read_frame_group`] reads back.
+/// [`FrameTable::group`] reads back.
 pub struct FrameWriter {
     inner: BatchWriter,
     pairs: usize,
@@ -56,10 +56,39 @@ pub fn frame_groups(path: impl AsRef<Path>) -> Result<usize> {
     Ok(open_parquet(path.as_ref())?.metadata().num_row_groups())
 }
 
-/// The pairs of row group `i` of a frame table written by [`FrameWriter`].
+/// The pairs of row group `i` of a frame table written by [`FrameWriter`] (parses the footer:
+/// to read many groups, open the table once as a [`FrameTable`]).
 pub fn read_frame_group(path: impl AsRef<Path>, i: usize) -> Result<Vec<Pair>> {
-    let path = path.as_ref();
-    batches_to_pairs(&read_row_group(path, i)?, path)
+    FrameTable::open(path)?.group(i)
+}
+
+/// A frame table opened once (its footer parsed once) and read one row group (one group of
+/// pairs written by [`FrameWriter::write`]) at a time.
+#[derive(Debug, Clone)]
+pub struct FrameTable {
+    file: ParquetFile,
+    path: PathBuf,
+}
+
+impl FrameTable {
+    /// Opens the frame table at `path`.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        Ok(FrameTable {
+            file: ParquetFile::open(path)?,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// Row groups (groups of pairs) in the table.
+    pub fn groups(&self) -> usize {
+        self.file.row_groups()
+    }
+
+    /// The pairs of row group `i`.
+    pub fn group(&self, i: usize) -> Result<Vec<Pair>> {
+        batches_to_pairs(&self.file.row_group(i)?, &self.path)
+    }
 }
 
 #[cfg(test)]
@@ -120,5 +149,52 @@ mod tests {
                 assert_eq!(read_frames(&p).unwrap(), pairs, "{codec:?} {version:?}");
             }
         }
+    }
+
+    /// A table of many groups opened once reads every group back as written, and a group
+    /// that is not there is an error naming the file.
+    #[test]
+    fn frame_table_reads_each_group() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("frames.parquet");
+        let mut fw = FrameWriter::create(&path).unwrap();
+        let mut written = Vec::new();
+        for g in 0..40 {
+            let mut s = Samples::default();
+            for i in 0..(g % 7 + 1) {
+                s.frame.push(i);
+                s.t_s.push(i as f64 * 0.2);
+                s.v_foll.push(g as f64);
+                s.a_foll.push(0.0);
+                s.v_lead.push(1.0);
+                s.a_lead.push(None);
+                s.dv.push(0.5);
+                s.gap.push(10.0 + g as f64);
+                s.lane.push(None);
+            }
+            let pairs = vec![Pair {
+                pair_id: format!("g{g}"),
+                source: "x".into(),
+                recording: "1".into(),
+                follower_id: None,
+                leader_id: None,
+                len_foll: None,
+                len_lead: None,
+                samples: s,
+            }];
+            fw.write(&pairs).unwrap();
+            written.push(pairs);
+        }
+        fw.finish().unwrap();
+        let table = FrameTable::open(&path).unwrap();
+        assert_eq!(table.groups(), 40);
+        for (g, pairs) in written.iter().enumerate().rev() {
+            assert_eq!(&table.group(g).unwrap(), pairs, "group {g}");
+        }
+        let err = table.group(40).unwrap_err().to_string();
+        assert!(
+            err.contains("frames.parquet") && err.contains("no row group 40"),
+            "{err}"
+        );
     }
 }

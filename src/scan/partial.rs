@@ -16,8 +16,8 @@ use crate::histogram::HistogramSet;
 use crate::intensity::table::PairScores;
 use crate::intensity::{Scorer, Which};
 use crate::model::GmrModel;
+use crate::pairs::FrameTable;
 use crate::pairs::quality::{self, Flag};
-use crate::pairs::{frame_groups, read_frame_group};
 use crate::sample::has_next;
 use crate::{Error, Result};
 
@@ -99,7 +99,8 @@ pub fn summarise(
         ("w2".into(), w2_bins, "m/s²".into()),
     ]);
     let which = Which { js: true, w2: true };
-    let groups = frame_groups(frames)?;
+    let table = FrameTable::open(frames)?;
+    let groups = table.groups();
     let with_pairs = reads.iter().filter(|r| r.pairs() > 0).count();
     if groups != with_pairs {
         return Err(Error::input(
@@ -122,7 +123,7 @@ pub fn summarise(
             scored: Vec::new(),
         };
         if part.read.pairs() > 0 {
-            let pairs = read_frame_group(frames, gi)?;
+            let pairs = table.group(gi)?;
             let res = score_pairs(scorer, &pairs, &spec, model.dt_s, which, false, progress);
             for (p, s) in pairs.iter().zip(res) {
                 hist.add_many(&p.source, &p.recording, &[&s.js, &s.w2]);

@@ -8,7 +8,7 @@ use crate::histogram::HistogramSet;
 use crate::intensity::table::{scores_batch, scores_schema};
 use crate::io::BatchWriter;
 use crate::model::GmrModel;
-use crate::pairs::{FrameWriter, Pair, read_frame_group};
+use crate::pairs::{FrameTable, FrameWriter, Pair};
 use crate::report::plot::{HistogramPlot, Marker, write_histogram_png};
 use crate::report::review::{Marks, ReviewHistogram, ReviewPair, ReviewWriter};
 use crate::sample::{Per, SubsetRows, fmt_pct, subset_schema};
@@ -19,16 +19,22 @@ use super::partial::Partial;
 use super::{Progress, ScanOptions};
 
 /// Rows of a subset buffered before they are written as one batch.
-const SUBSET_BATCH_ROWS: usize = 65_536;
+const SUBSET_BATCH_ROWS: usize = 16_384;
 
 /// Calls `f` with the pairs of every input of `part` that has pairs, in input order.
 pub fn for_each_group(
     part: &Partial,
     mut f: impl FnMut(usize, &[Pair]) -> Result<()>,
 ) -> Result<()> {
+    // Each table opened (its footer parsed) once, when first needed.
+    let mut tables: Vec<Option<FrameTable>> = vec![None; part.frame_tables.len()];
     for (ii, input) in part.inputs.iter().enumerate() {
         if let Some((t, g)) = input.group {
-            let pairs = read_frame_group(&part.frame_tables[t], g)?;
+            let table = match &mut tables[t] {
+                Some(table) => table,
+                slot => slot.insert(FrameTable::open(&part.frame_tables[t])?),
+            };
+            let pairs = table.group(g)?;
             let mismatch = pairs.iter().zip(&input.scored).find(|(p, s)| {
                 p.pair_id != s.scores.pair_id
                     || s.scores
