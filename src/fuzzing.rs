@@ -224,6 +224,10 @@ pub fn fleet(data: &[u8]) {
     fleet_mcap(data, &path);
     let r = read_input(&Input::Mcap(path.clone()), &options());
     check("read_input(fleet)", r, &[&path]);
+    // The projection reads what the whole decoding reads, wherever the latter decodes.
+    if let Ok(Some(why)) = crate::ingest::fleet::projection_mismatch(&path, &Default::default()) {
+        panic!("protobuf projection disagrees with DynamicMessage: {why}");
+    }
 }
 
 /// Splits `data` into `n` parts at the separator line `#--\n` (missing parts empty).

@@ -250,3 +250,107 @@ fn hostile_files_get_clear_errors_in_bounded_memory() {
         assert!(!p(f).exists(), "{f} written");
     }
 }
+
+/// A fleet log whose protobuf messages are hostile: an object list of 8 million empty objects
+/// (2 bytes each on the wire), an ego state of 4 million repeated unknown fields, and messages
+/// of a million nested groups. The log is read in bounded memory and time; the messages that
+/// cannot be used are counted and the first reason is given.
+#[test]
+fn hostile_protobuf_messages_are_bounded() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("hostile.mcap");
+    let mut w = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .create(std::io::BufWriter::new(
+            std::fs::File::create(&path).unwrap(),
+        ))
+        .unwrap();
+    let fds = cf_scan::ingest::fleet::file_descriptor_set();
+    let none = std::collections::BTreeMap::new();
+    let s1 = w
+        .add_schema("cf_scan.fleet.EgoState", "protobuf", &fds)
+        .unwrap();
+    let s2 = w
+        .add_schema("cf_scan.fleet.ObjectList", "protobuf", &fds)
+        .unwrap();
+    let ego = w.add_channel(s1, "/ego/state", "protobuf", &none).unwrap();
+    let objects = w
+        .add_channel(s2, "/perception/objects", "protobuf", &none)
+        .unwrap();
+    let varint = |out: &mut Vec<u8>, mut v: u64| {
+        while v >= 0x80 {
+            out.push(v as u8 | 0x80);
+            v >>= 7;
+        }
+        out.push(v as u8);
+    };
+    let double = |out: &mut Vec<u8>, key: u8, x: f64| {
+        out.push(key);
+        out.extend_from_slice(&x.to_le_bytes());
+    };
+    let mut seq = 0u32;
+    let mut put = |w: &mut mcap::Writer<_>, ch: u16, t_ns: u64, data: &[u8]| {
+        seq += 1;
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: seq,
+                log_time: t_ns,
+                publish_time: t_ns,
+            },
+            data,
+        )
+        .unwrap();
+    };
+    let t0 = 1_000_000_000_000u64;
+    // Field 2 (objects), length 0: an empty object, 8 million times.
+    put(&mut w, objects, t0, &[0x12, 0x00].repeat(8_000_000));
+    // Field 15 (unknown), varint 1, 4 million times: stepped over.
+    put(&mut w, ego, t0, &[0x78, 0x01].repeat(4_000_000));
+    // Field 15 as a start group, a million times nested.
+    put(&mut w, ego, t0 + 1, &[0x7b].repeat(1_000_000));
+    let mut deep_object = vec![0x12];
+    varint(&mut deep_object, 1_000_000);
+    deep_object.extend_from_slice(&[0x7b].repeat(1_000_000));
+    put(&mut w, objects, t0 + 1, &deep_object);
+    // Then 30 s of an ordinary drive behind one leader at 25 Hz.
+    for i in 0..750u64 {
+        let t = t0 + 40_000_000 * (i + 1);
+        let mut e = vec![0x08];
+        varint(&mut e, t);
+        double(&mut e, 0x19, 20.0);
+        double(&mut e, 0x21, 0.1);
+        e.extend_from_slice(&[0x28, 0x02]);
+        put(&mut w, ego, t, &e);
+        let mut o = vec![0x08, 0x01, 0x18, 0x02, 0x20, 0x01];
+        double(&mut o, 0x29, 25.0 + 0.01 * i as f64);
+        double(&mut o, 0x31, 20.5);
+        double(&mut o, 0x39, 0.0);
+        double(&mut o, 0x41, 4.5);
+        let mut l = vec![0x08];
+        varint(&mut l, t);
+        l.push(0x12);
+        varint(&mut l, o.len() as u64);
+        l.extend_from_slice(&o);
+        put(&mut w, objects, t, &l);
+    }
+    w.finish().unwrap();
+    drop(w);
+    let out = dir.path().join("frames.parquet");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let args = ["pairs", &s(&path), "--out", &s(&out)];
+    let r = run(&args);
+    assert!(r.ok, "{}", r.text);
+    check(
+        &r,
+        &args,
+        "hostile.mcap",
+        "more than 65536 objects in one message",
+    );
+    assert!(
+        r.text.contains("3 messages could not be used"),
+        "{}",
+        r.text
+    );
+    assert!(out.exists());
+}

@@ -6,6 +6,7 @@
 mod builder;
 mod decode;
 pub mod geometry;
+mod proto;
 pub mod ros;
 pub mod ros2_writer;
 mod schema;
@@ -14,7 +15,7 @@ pub mod writer;
 
 use builder::{Ahead, Builder, Ego, Event, Geo};
 pub use decode::FieldMap;
-use decode::{Decoder, Msg, decode, decoder_for};
+use decode::{EgoFields, ObjectFields, Own, OwnReader};
 pub use schema::{EGO_JSON_SCHEMA, OBJECTS_JSON_SCHEMA, PACKAGE, file_descriptor_set};
 
 use std::collections::{BTreeMap, HashMap};
@@ -98,7 +99,7 @@ pub struct FleetRead {
 
 /// How one channel is read.
 enum Chan {
-    Own { d: Decoder, ego: bool },
+    Own(Box<OwnReader>),
     Ros(Box<ros::RosChannel>),
     Skip,
 }
@@ -227,49 +228,46 @@ pub fn read_fleet(
                 }
                 Ok(())
             }
-            Chan::Own { d, ego: is_ego } => {
+            Chan::Own(reader) => {
                 if ros_wire.is_some() {
                     return Ok(());
                 }
-                let is_ego = *is_ego;
-                let msg = match decode(d, m.data) {
+                let fm = &opts.fields;
+                let fields = match reader.read(m.data, vehicle.is_none()) {
                     Ok(x) => x,
                     Err(why) => {
                         note_bad(why, m.log_time);
                         return Ok(());
                     }
                 };
-                let fm = &opts.fields;
-                let (e, l, ob) = (&fm.ego, &fm.object_list, &fm.object);
-                let n = FieldMap::name;
-                let stamp_field = if is_ego {
-                    n(e, "stamp_ns")
-                } else {
-                    n(l, "stamp_ns")
+                let t_of = |s: Option<i64>| {
+                    s.filter(|s| *s != 0)
+                        .map_or(m.log_time as f64 * 1e-9, |s| s as f64 * 1e-9)
                 };
-                let stamp = msg.i64(stamp_field).filter(|s| *s != 0);
-                let t = stamp.map_or(m.log_time as f64 * 1e-9, |s| s as f64 * 1e-9);
-                if is_ego {
-                    let ego = match ego_state(&msg, e, t) {
-                        Ok(x) => x,
-                        Err(why) => {
+                match fields {
+                    Own::Ego(e) => {
+                        let ego = match ego_state(&e, &fm.ego, t_of(e.stamp_ns)) {
+                            Ok(x) => x,
+                            Err(why) => {
+                                note_bad(why, m.log_time);
+                                return Ok(());
+                            }
+                        };
+                        if vehicle.is_none() {
+                            vehicle = e.vehicle_id.filter(|s| !s.is_empty());
+                            if let Some(v) = &vehicle {
+                                b.name = v.clone();
+                            }
+                        }
+                        b.push(Event::Ego(ego), &mut summary);
+                    }
+                    Own::List { stamp_ns, objects } => {
+                        let (ahead, bad_objects) = objects_ahead(objects, &fm.object);
+                        for why in bad_objects {
                             note_bad(why, m.log_time);
-                            return Ok(());
                         }
-                    };
-                    if vehicle.is_none() {
-                        vehicle = msg.string(n(e, "vehicle_id")).filter(|s| !s.is_empty());
-                        if let Some(v) = &vehicle {
-                            b.name = v.clone();
-                        }
+                        b.push(Event::List(t_of(stamp_ns), ahead), &mut summary);
                     }
-                    b.push(Event::Ego(ego), &mut summary);
-                } else {
-                    let (ahead, bad_objects) = objects_ahead(&msg, l, ob);
-                    for why in bad_objects {
-                        note_bad(why, m.log_time);
-                    }
-                    b.push(Event::List(t, ahead), &mut summary);
                 }
                 Ok(())
             }
@@ -327,6 +325,45 @@ pub fn read_fleet(
     })
 }
 
+/// Reads cf-scan's fields from every message of the log's own ego and object channels twice,
+/// through the channel's projection ([`OwnReader::new`]) and decoded whole by prost-reflect
+/// ([`OwnReader::dynamic`]), and returns the first message where the two disagree (messages
+/// the whole decoding rejects are not compared: the projection does not look inside fields it
+/// skips). For the tests and the `fleet` fuzz target.
+pub(crate) fn projection_mismatch(path: &Path, opts: &FleetOptions) -> Result<Option<String>> {
+    let mut readers: HashMap<u16, Option<(OwnReader, OwnReader)>> = HashMap::new();
+    let mut first = None;
+    read_mcap(path, false, &mut |m: &MessageRef| {
+        let r = readers.entry(m.channel.id).or_insert_with(|| {
+            let topic = &m.channel.topic;
+            let ego = *topic == opts.own_ego();
+            (!ros::is_ros(&m.channel.message_encoding) && (ego || *topic == opts.own_objects()))
+                .then(|| {
+                    (
+                        OwnReader::new(m, ego, &opts.fields),
+                        OwnReader::dynamic(m, ego, &opts.fields),
+                    )
+                })
+        });
+        if let Some((proj, dynamic)) = r
+            && first.is_none()
+            && let Ok(want) = dynamic.read(m.data, true)
+        {
+            let got = proj.read(m.data, true);
+            // Debug strings compare NaN equal to NaN.
+            let (want, got) = (format!("{want:?}"), format!("{got:?}"));
+            if got != format!("Ok({want})") {
+                first = Some(format!(
+                    "message at log time {} on `{}`: projection {got}, whole message {want}",
+                    m.log_time, m.channel.topic
+                ));
+            }
+        }
+        Ok(())
+    })?;
+    Ok(first)
+}
+
 /// Decides how a channel is read when its first message arrives.
 fn open_channel(m: &MessageRef, opts: &FleetOptions, roles: &mut RosRoles) -> Chan {
     let topic = &m.channel.topic;
@@ -369,10 +406,7 @@ fn open_channel(m: &MessageRef, opts: &FleetOptions, roles: &mut RosRoles) -> Ch
     }
     let ego = topic == opts.own_ego();
     if ego || topic == opts.own_objects() {
-        Chan::Own {
-            d: decoder_for(m),
-            ego,
-        }
+        Chan::Own(Box::new(OwnReader::new(m, ego, &opts.fields)))
     } else {
         Chan::Skip
     }
@@ -499,10 +533,11 @@ fn ros_notes(summary: &mut SourceSummary, roles: &RosRoles, g: &Geo, v: &vehicle
 
 type Fields = std::collections::BTreeMap<String, String>;
 
-/// An ego-state message (fields named by `e`) at time `t` (s), or why it is not usable.
-fn ego_state(msg: &Msg, e: &Fields, t: f64) -> std::result::Result<Ego, String> {
+/// An ego state at time `t` (s) from its fields (named by `e`, for the message), or why it is
+/// not usable.
+fn ego_state(f: &EgoFields, e: &Fields, t: f64) -> std::result::Result<Ego, String> {
     let n = FieldMap::name;
-    let (Some(v), Some(a)) = (msg.f64(n(e, "speed")), msg.f64(n(e, "accel"))) else {
+    let (Some(v), Some(a)) = (f.speed, f.accel) else {
         return Err(format!(
             "ego state without `{}` or `{}`",
             n(e, "speed"),
@@ -513,20 +548,20 @@ fn ego_state(msg: &Msg, e: &Fields, t: f64) -> std::result::Result<Ego, String> 
         t,
         v,
         a,
-        lane: msg.i64(n(e, "lane_id")).unwrap_or(0),
-        len: msg.f64(n(e, "length")).unwrap_or(f64::NAN),
+        lane: f.lane_id.unwrap_or(0),
+        len: f.length.unwrap_or(f64::NAN),
         pose: None,
     })
 }
 
-/// The objects ahead (gap > 0) of an object-list message (fields named by `l` and `ob`), and
+/// The objects ahead (gap > 0) of an object list (fields named by `ob`, for the messages), and
 /// why each unusable object is not usable. An empty repeated field is absent in JSON written by
 /// some tools: no objects.
-fn objects_ahead(msg: &Msg, l: &Fields, ob: &Fields) -> (Vec<Ahead>, Vec<String>) {
+fn objects_ahead(objects: &[ObjectFields], ob: &Fields) -> (Vec<Ahead>, Vec<String>) {
     let n = FieldMap::name;
     let (mut ahead, mut bad) = (Vec::new(), Vec::new());
-    for o in msg.list(n(l, "objects")).unwrap_or_default() {
-        let (Some(track), Some(gap)) = (o.i64(n(ob, "track_id")), o.f64(n(ob, "gap"))) else {
+    for o in objects {
+        let (Some(track), Some(gap)) = (o.track_id, o.gap) else {
             bad.push(format!(
                 "object without `{}` or `{}`",
                 n(ob, "track_id"),
@@ -539,12 +574,12 @@ fn objects_ahead(msg: &Msg, l: &Fields, ob: &Fields) -> (Vec<Ahead>, Vec<String>
         }
         ahead.push(Ahead {
             track,
-            lane: o.i64(n(ob, "lane_id")).unwrap_or(0),
-            in_lane: o.bool(n(ob, "in_ego_lane")).unwrap_or(false),
+            lane: o.lane_id.unwrap_or(0),
+            in_lane: o.in_ego_lane.unwrap_or(false),
             gap,
-            v: o.f64(n(ob, "speed")).unwrap_or(f64::NAN),
-            a: o.f64(n(ob, "accel")).unwrap_or(f64::NAN),
-            len: o.f64(n(ob, "length")).unwrap_or(f64::NAN),
+            v: o.speed.unwrap_or(f64::NAN),
+            a: o.accel.unwrap_or(f64::NAN),
+            len: o.length.unwrap_or(f64::NAN),
         });
     }
     (ahead, bad)
