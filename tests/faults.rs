@@ -367,3 +367,110 @@ fn full_disk_and_read_only_outputs_fail_clearly_and_leave_nothing() {
         }
     }
 }
+
+/// A progress reporter that, once the read stage has read its first input, does `change` to
+/// the inputs not yet read.
+struct ChangeAfterFirst<F: Fn()> {
+    stage: std::sync::Mutex<String>,
+    done: std::sync::atomic::AtomicBool,
+    change: F,
+}
+
+impl<F: Fn() + Sync> cf_scan::scan::Progress for ChangeAfterFirst<F> {
+    fn start(&self, stage: &str, _: u64) {
+        *self.stage.lock().unwrap() = stage.to_string();
+    }
+    fn inc(&self, _: u64) {
+        if *self.stage.lock().unwrap() == "pairs"
+            && !self.done.swap(true, std::sync::atomic::Ordering::SeqCst)
+        {
+            (self.change)();
+        }
+    }
+    fn finish(&self) {}
+}
+
+/// An input removed, truncated (at a line end, so the file still parses) or rewritten after the
+/// run has begun is an error naming it, and the scan writes nothing.
+#[test]
+fn an_input_that_changes_during_the_run_is_an_error_naming_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let opts = cf_scan::synth::SynthOptions {
+        recordings: 2,
+        minutes: 0.5,
+        seed: 3,
+        lanes: 3,
+        ..Default::default()
+    };
+    cf_scan::synth::generate(&data, &opts, |_| {}).unwrap();
+    let second = data.join("02_tracks.csv");
+    let meta = data.join("02_tracksMeta.csv");
+    let original = std::fs::read(&second).unwrap();
+    let truncate = || {
+        let text = std::fs::read_to_string(&second).unwrap();
+        let keep: Vec<&str> = text.lines().take(text.lines().count() / 2).collect();
+        std::fs::write(&second, keep.join("\n") + "\n").unwrap();
+    };
+    let remove = || std::fs::remove_file(&meta).unwrap();
+    let rewrite = || {
+        // Same size, other contents, a later modification time.
+        std::thread::sleep(Duration::from_millis(20));
+        std::fs::write(&second, &original).unwrap();
+    };
+    let cases: [(&str, &(dyn Fn() + Sync), &Path, &str); 3] = [
+        // The recording's own consistency check (rows against tracksMeta) or the size check
+        // catches it, whichever comes first; either names the file.
+        ("truncated", &truncate, &second, ""),
+        ("removed", &remove, &meta, ""),
+        ("rewritten", &rewrite, &second, "was modified"),
+    ];
+    for (what, change, file, says) in cases {
+        std::fs::write(&second, &original).unwrap();
+        if !meta.exists() {
+            cf_scan::synth::generate(&data, &opts, |_| {}).unwrap();
+        }
+        let out = tmp.path().join(format!("scan-{what}"));
+        let progress = ChangeAfterFirst {
+            stage: Default::default(),
+            done: Default::default(),
+            change,
+        };
+        use cf_scan::scan::{BinOptions, By, ModelSource, ReviewChoice, ScanOptions};
+        let o = ScanOptions {
+            ingest: Default::default(),
+            model: ModelSource::Fit {
+                spec: Default::default(),
+                options: cf_scan::model::FitOptions {
+                    n_init: 1,
+                    ..Default::default()
+                },
+                ks: vec![2],
+                train_pairs: 50,
+            },
+            js: Default::default(),
+            fractions: vec![3.0, 10.0, 30.0],
+            per: cf_scan::sample::Per::Pair,
+            by: By::Js,
+            seed: 0,
+            bins: BinOptions::default(),
+            review: ReviewChoice::TopAndRandom(2),
+            review_exclude_flagged: false,
+            force: false,
+        };
+        let err = cf_scan::scan::scan(std::slice::from_ref(&data), &out, &o, &progress)
+            .expect_err(what)
+            .to_string();
+        assert!(
+            err.contains(&file.display().to_string()) && err.contains(says),
+            "{what}: {err}"
+        );
+        assert!(!out.exists(), "{what}: the scan wrote {out:?}");
+        let left: Vec<_> = std::fs::read_dir(tmp.path())
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_name().to_string_lossy().contains("staging"))
+            .collect();
+        assert!(left.is_empty(), "{what}: staging left behind");
+    }
+}

@@ -35,7 +35,57 @@ impl Input {
             Input::PairTable(p) | Input::FrameTable(p) | Input::Mcap(p) => p,
         }
     }
+
+    /// Every file the input is read from.
+    pub fn files(&self) -> Vec<&Path> {
+        match self {
+            Input::Highd(r) => vec![&r.tracks, &r.tracks_meta, &r.recording_meta],
+            Input::PairTable(p) | Input::FrameTable(p) | Input::Mcap(p) => vec![p],
+        }
+    }
+
+    /// The size and modification time of each of the input's files (`None` where a file
+    /// cannot be found), to tell later whether the input changed.
+    pub fn stamp(&self) -> Stamp {
+        Stamp(
+            self.files()
+                .into_iter()
+                .map(|f| {
+                    std::fs::metadata(f)
+                        .ok()
+                        .map(|m| (m.len(), m.modified().ok()))
+                })
+                .collect(),
+        )
+    }
+
+    /// How the input differs from `then` (an earlier [`Input::stamp`]), in words; `None` if it
+    /// does not.
+    pub fn changed_since(&self, then: &Stamp) -> Option<String> {
+        let now = self.stamp();
+        self.files()
+            .into_iter()
+            .zip(then.0.iter().zip(&now.0))
+            .find_map(|(f, (a, b))| {
+                let what = match (a, b) {
+                    (Some(_), None) => "was removed".to_string(),
+                    (Some((la, _)), Some((lb, _))) if la != lb => {
+                        format!("changed size from {la} to {lb} bytes")
+                    }
+                    (Some((_, ta)), Some((_, tb))) if ta != tb => "was modified".to_string(),
+                    _ => return None,
+                };
+                Some(format!(
+                    "{} {what} while the run was reading its inputs",
+                    f.display()
+                ))
+            })
+    }
 }
+
+/// The sizes and modification times of an input's files ([`Input::stamp`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Stamp(Vec<Option<(u64, Option<std::time::SystemTime>)>>);
 
 /// Inputs found on the command line, and files of named directories that were passed over.
 #[derive(Debug, Clone, Default)]

@@ -1,10 +1,10 @@
 //! The read stage: inputs → pairs, one input at a time (memory holds one input, not a dataset),
 //! with the one rule for inputs that cannot be read.
 
-use crate::Result;
 use crate::ingest::pair_table::ColumnCheck;
 use crate::ingest::{IngestOptions, Input, read_input};
 use crate::pairs::{Pair, SourceSummary};
+use crate::{Error, Result};
 
 use super::Progress;
 
@@ -64,10 +64,17 @@ pub fn read_inputs(
     mut sink: impl FnMut(&[Pair]) -> Result<()>,
 ) -> Result<Vec<InputRead>> {
     let mut out = Vec::with_capacity(inputs.len());
+    // Every input as it was when the run began: one that is removed, truncated or rewritten
+    // before or while it is read is an error naming it, not a quietly shorter dataset.
+    let stamps: Vec<_> = inputs.iter().map(|(_, i)| i.stamp()).collect();
     progress.start("pairs", inputs.len() as u64);
-    for &(index, input) in inputs {
+    for (&(index, input), stamp) in inputs.iter().zip(&stamps) {
         let path = input.path().display().to_string();
-        let outcome = match read_input(input, opts) {
+        let read = read_input(input, opts).and_then(|r| match input.changed_since(stamp) {
+            Some(why) => Err(Error::input(input.path(), why)),
+            None => Ok(r),
+        });
+        let outcome = match read {
             Ok(r) => {
                 sink(&r.pairs)?;
                 Outcome::Read {
