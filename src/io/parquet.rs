@@ -11,7 +11,7 @@ use parquet::arrow::arrow_reader::{
     ArrowReaderMetadata, ArrowReaderOptions, ParquetRecordBatchReaderBuilder,
 };
 use parquet::basic::{Compression, ZstdLevel};
-use parquet::file::properties::WriterProperties;
+use parquet::file::properties::{EnabledStatistics, WriterProperties};
 
 use crate::io::AtomicFile;
 use crate::{Error, Result};
@@ -48,11 +48,18 @@ impl BatchWriter {
         let mut props = WriterProperties::builder().set_compression(Compression::ZSTD(
             ZstdLevel::try_new(3).expect("valid level"),
         ));
-        props = props.set_max_row_group_row_count(if group_per_flush {
-            None
+        props = if group_per_flush {
+            // A row group per flush (per input of a scan) can mean tens of thousands of small
+            // groups, whose metadata the writer holds until the footer is written: statistics
+            // per group (min/max, for readers' predicate pushdown) but no page indexes, which
+            // a group of a few pages does not need.
+            props
+                .set_max_row_group_row_count(None)
+                .set_statistics_enabled(EnabledStatistics::Chunk)
+                .set_offset_index_disabled(true)
         } else {
-            Some(ROWS_PER_GROUP)
-        });
+            props.set_max_row_group_row_count(Some(ROWS_PER_GROUP))
+        };
         let props = props.build();
         let writer = ArrowWriter::try_new(handle, schema, Some(props))
             .map_err(|e| Error::output(file.dest(), e))?;

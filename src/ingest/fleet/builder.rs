@@ -138,6 +138,53 @@ impl Ord for Queued {
     }
 }
 
+/// The reorder buffer: events taken out earliest first by (time, kind, arrival), as one heap
+/// would give them (arrival makes every key unique). Fleet logs come mostly in time order, so
+/// an event at or after the last one queued joins a queue in arrival order (O(1), and the queue
+/// stays sorted); only events that come out of order go to a heap. The earlier of the two
+/// fronts comes out first. (One heap of every event took an eighth of a protobuf log's read.)
+#[derive(Default)]
+pub(super) struct Reorder {
+    run: std::collections::VecDeque<Queued>,
+    heap: std::collections::BinaryHeap<Queued>,
+}
+
+impl Reorder {
+    /// Queues `q`. (`Queued`'s order is reversed: greater is earlier.)
+    pub(super) fn push(&mut self, q: Queued) {
+        match self.run.back() {
+            Some(last) if q > *last => self.heap.push(q),
+            _ => self.run.push_back(q),
+        }
+    }
+
+    /// Whether the front of the queue or of the heap is the earliest event.
+    fn run_first(&self) -> Option<bool> {
+        match (self.run.front(), self.heap.peek()) {
+            (None, None) => None,
+            (Some(_), None) => Some(true),
+            (None, Some(_)) => Some(false),
+            (Some(a), Some(b)) => Some(a > b),
+        }
+    }
+
+    /// The time of the earliest event.
+    pub(super) fn earliest(&self) -> Option<f64> {
+        match self.run_first()? {
+            true => self.run.front().map(|q| q.0),
+            false => self.heap.peek().map(|q| q.0),
+        }
+    }
+
+    /// Takes out the earliest event.
+    pub(super) fn pop(&mut self) -> Option<Queued> {
+        match self.run_first()? {
+            true => self.run.pop_front(),
+            false => self.heap.pop(),
+        }
+    }
+}
+
 /// The pair being built: one leader, resampled to the output rate as observations arrive.
 pub(super) struct Run {
     pub(super) track: i64,
@@ -163,7 +210,7 @@ pub(super) struct Builder<'a> {
     pub(super) min_duration: f64,
     /// The ego's name (vehicle id, else the file stem).
     pub(super) name: String,
-    pub(super) heap: std::collections::BinaryHeap<Queued>,
+    pub(super) heap: Reorder,
     pub(super) seq: u64,
     pub(super) max_t: f64,
     /// Time of the last event taken out of the buffer.
@@ -233,8 +280,8 @@ impl<'a> Builder<'a> {
         self.max_t = self.max_t.max(t);
         while self
             .heap
-            .peek()
-            .is_some_and(|q| q.0 < self.max_t - self.opts.reorder_window_s)
+            .earliest()
+            .is_some_and(|t| t < self.max_t - self.opts.reorder_window_s)
         {
             let q = self.heap.pop().expect("peeked");
             self.watermark = q.0;
@@ -623,4 +670,44 @@ pub(super) fn derive_missing(s: &mut Samples, dt: f64) -> [usize; 3] {
         *dv = v - vl;
     }
     filled
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::rngs::StdRng;
+    use rand::{RngExt, SeedableRng};
+
+    /// The queue-and-heap buffer gives events in the order of one heap, for streams in order,
+    /// slightly out of order, with equal times, and shuffled, pushes and pops interleaved.
+    #[test]
+    fn reorder_gives_the_order_of_one_heap() {
+        let mut rng = StdRng::seed_from_u64(3);
+        for case in 0..200 {
+            let mut mine = Reorder::default();
+            let mut heap = std::collections::BinaryHeap::new();
+            let disorder = [0.0, 0.05, 0.5, 1.0][case % 4];
+            let mut t = 0.0f64;
+            for seq in 0..500u64 {
+                t += 0.04;
+                let te = if rng.random_bool(disorder) {
+                    t - rng.random_range(0.0..2.0)
+                } else {
+                    (t * 10.0).round() / 10.0 // equal times happen
+                };
+                let kind = rng.random_range(0..3u8);
+                mine.push(Queued(te, kind, seq, Event::Accel(te, 0.0)));
+                heap.push(Queued(te, kind, seq, Event::Accel(te, 0.0)));
+                while rng.random_bool(0.4) {
+                    let (a, b) = (mine.pop(), heap.pop());
+                    assert_eq!(a.map(|q| q.2), b.map(|q| q.2), "case {case}");
+                }
+                assert_eq!(mine.earliest(), heap.peek().map(|q| q.0));
+            }
+            while let Some(b) = heap.pop() {
+                assert_eq!(mine.pop().map(|q| q.2), Some(b.2), "case {case}");
+            }
+            assert!(mine.pop().is_none());
+        }
+    }
 }

@@ -357,6 +357,7 @@ struct Walk<'a, 'o> {
 }
 
 impl Walk<'_, '_> {
+    #[inline]
     fn varint(&mut self) -> Result<u64, String> {
         let mut v = 0u64;
         for i in 0..10 {
@@ -375,6 +376,7 @@ impl Walk<'_, '_> {
 
     /// A field's key: its number and wire type (as prost: the key fits 32 bits, the number
     /// is not 0).
+    #[inline]
     fn key(&mut self) -> Result<(u32, u8), String> {
         let key = u32::try_from(self.varint()?).map_err(|_| "a key over 32 bits")?;
         if key >> 3 == 0 {
@@ -383,6 +385,7 @@ impl Walk<'_, '_> {
         Ok((key >> 3, (key & 7) as u8))
     }
 
+    #[inline]
     fn take(&mut self, n: u64, end: usize) -> Result<(usize, usize), String> {
         let start = self.pos;
         let stop = usize::try_from(n)
@@ -394,6 +397,7 @@ impl Walk<'_, '_> {
         Ok((start, stop))
     }
 
+    #[inline]
     fn fixed<const N: usize>(&mut self, end: usize) -> Result<[u8; N], String> {
         let (s, e) = self.take(N as u64, end)?;
         Ok(self.data[s..e].try_into().expect("N bytes"))
@@ -486,6 +490,7 @@ impl Walk<'_, '_> {
         }
     }
 
+    #[inline]
     fn leaf(&mut self, leaf: Leaf, end: usize) -> Result<PVal, String> {
         Ok(match leaf {
             Leaf::Double => PVal::F64(f64::from_le_bytes(self.fixed(end)?)),
