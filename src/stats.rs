@@ -31,6 +31,27 @@ pub fn average_ranks(x: &[f64]) -> Vec<f64> {
     r
 }
 
+/// Twice [`average_ranks`] (an integer: tied values share the mean of their ranks, a multiple
+/// of ½), for fewer than 2^31 values.
+fn doubled_ranks(x: &[f64]) -> Vec<u32> {
+    let mut idx: Vec<u32> = (0..x.len() as u32).collect();
+    idx.sort_by(|&a, &b| x[a as usize].total_cmp(&x[b as usize]));
+    let mut r = vec![0u32; x.len()];
+    let mut i = 0;
+    while i < idx.len() {
+        let mut j = i;
+        while j + 1 < idx.len() && x[idx[j + 1] as usize] == x[idx[i] as usize] {
+            j += 1;
+        }
+        let twice = (i + j + 2) as u32;
+        for &k in &idx[i..=j] {
+            r[k as usize] = twice;
+        }
+        i = j + 1;
+    }
+    r
+}
+
 /// Spearman rank correlation (Pearson correlation of average ranks). NaN for fewer than 2
 /// values or a constant column.
 pub fn spearman(x: &[f64], y: &[f64]) -> f64 {
@@ -38,9 +59,21 @@ pub fn spearman(x: &[f64], y: &[f64]) -> f64 {
     if n < 2 {
         return f64::NAN;
     }
-    let (rx, ry) = (average_ranks(&x[..n]), average_ranks(&y[..n]));
     let m = (n as f64 + 1.0) / 2.0;
     let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    if n < (u32::MAX / 2) as usize {
+        // The same ranks as `average_ranks`, held as exact integers of half the size: a scan's
+        // millions of frames need 12 bytes each here rather than 24.
+        let (rx, ry) = (doubled_ranks(&x[..n]), doubled_ranks(&y[..n]));
+        for i in 0..n {
+            let (a, b) = (rx[i] as f64 / 2.0 - m, ry[i] as f64 / 2.0 - m);
+            sxy += a * b;
+            sxx += a * a;
+            syy += b * b;
+        }
+        return sxy / (sxx * syy).sqrt();
+    }
+    let (rx, ry) = (average_ranks(&x[..n]), average_ranks(&y[..n]));
     for i in 0..n {
         let (a, b) = (rx[i] - m, ry[i] - m);
         sxy += a * b;
@@ -78,9 +111,23 @@ mod tests {
         assert_eq!(average_ranks(&[3.0, 1.0, 3.0]), vec![2.5, 1.0, 2.5]);
         assert!((spearman(&[1.0, 2.0, 3.0], &[10.0, 20.0, 30.0]) - 1.0).abs() < 1e-12);
         assert!((spearman(&[1.0, 2.0, 3.0], &[3.0, 2.0, 1.0]) + 1.0).abs() < 1e-12);
+        // With ties (scipy.stats.spearmanr: 0.9486832980505138).
+        let r = spearman(&[1.0, 2.0, 2.0, 3.0], &[1.0, 3.0, 2.0, 4.0]);
+        assert!((r - 0.948_683_298_050_513_8).abs() < 1e-12, "{r}");
         assert_eq!(roc_auc(&[3.0, 4.0], &[1.0, 2.0]), 1.0);
         assert_eq!(roc_auc(&[1.0], &[1.0]), 0.5);
         // scikit-learn: roc_auc_score([1,1,0,0,1], [0.9,0.4,0.35,0.8,0.1]) = 0.5
         assert!((roc_auc(&[0.9, 0.4, 0.1], &[0.35, 0.8]) - 0.5).abs() < 1e-12);
+    }
+
+    /// The doubled integer ranks are exactly twice the average ranks, ties and NaN included.
+    #[test]
+    fn doubled_ranks_are_twice_the_average_ranks() {
+        let x = [3.0, 1.0, 3.0, f64::NAN, -0.0, 0.0, 2.0, 3.0, 1.0];
+        let a = average_ranks(&x);
+        let d = doubled_ranks(&x);
+        for (a, d) in a.iter().zip(&d) {
+            assert_eq!(*a * 2.0, *d as f64);
+        }
     }
 }
