@@ -556,6 +556,34 @@ mod tests {
             }],
             ..Default::default()
         };
+        // Oneofs: `len` with `alt`, `kin` with `other` (Ego); `g` with `g2` (Obj). A later
+        // member clears an earlier one.
+        let mut file = file;
+        for m in &mut file.message_type {
+            let pairs: &[(&str, i32, Type, Option<&str>, &str)] = match m.name() {
+                "Ego" => &[
+                    ("alt", 11, Type::Double, None, "len"),
+                    ("other", 12, Type::Message, Some(".t.Kin"), "kin"),
+                ],
+                "Obj" => &[("g2", 8, Type::Double, None, "g")],
+                _ => &[],
+            };
+            for (name, number, ty, tn, partner) in pairs {
+                let index = m.oneof_decl.len() as i32;
+                m.oneof_decl.push(prost_types::OneofDescriptorProto {
+                    name: Some(format!("one_{name}")),
+                    ..Default::default()
+                });
+                let mut f = field(name, *number, *ty, o, *tn);
+                f.oneof_index = Some(index);
+                m.field.push(f);
+                for f in &mut m.field {
+                    if f.name() == *partner {
+                        f.oneof_index = Some(index);
+                    }
+                }
+            }
+        }
         let set = FileDescriptorSet { file: vec![file] };
         DescriptorPool::decode(set.encode_to_vec().as_slice()).unwrap()
     }
@@ -732,13 +760,15 @@ mod tests {
             }
             v
         };
-        let ego_fields: [Known<'_>; 6] = [
+        let ego_fields: [Known<'_>; 8] = [
             (7, 0, &|_| vec![]),
             (3, 2, &vid),
             (4, 2, &kin),
             (5, 5, &|_| vec![]),
             (10, 3, &grp),
             (9, 2, &packed),
+            (11, 1, &|_| vec![]),
+            (12, 2, &kin),
         ];
         let msgs: Vec<Vec<u8>> = (0..4000)
             .map(|_| {
@@ -750,7 +780,7 @@ mod tests {
         assert!(n > 1200, "only {n} of 4000 ego messages decoded whole");
 
         let obj = |rng: &mut StdRng| {
-            let f: [Known<'_>; 7] = [
+            let f: [Known<'_>; 8] = [
                 (1, 0, &|_| vec![]),
                 (2, 1, &|_| vec![]),
                 (3, 5, &|_| vec![]),
@@ -758,6 +788,7 @@ mod tests {
                 (5, 0, &|_| vec![]),
                 (6, 0, &|_| vec![]),
                 (7, 1, &|_| vec![]),
+                (8, 1, &|_| vec![]),
             ];
             message(rng, &f)
         };

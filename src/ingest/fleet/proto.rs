@@ -14,10 +14,14 @@
 //! The values are prost-reflect's: a field of the schema that the message does not set has its
 //! default (proto3 zero, proto2 `[default = ...]`), a field that occurs twice keeps the last
 //! value, a nested message that occurs twice is merged, a path that is not in the schema or
-//! does not end at a singular scalar reads as absent, and a wanted field with a wire type that
-//! is not its kind's is an error. Framing is checked everywhere it is walked (every key, every
-//! length against the bytes left); the insides of skipped length-delimited fields are not
-//! (DynamicMessage rejected a message whose unread parts were corrupt; this reads it).
+//! does not end at a singular scalar reads as absent, a member of a oneof is cleared by a later
+//! sibling, and a wanted field with a wire type that is not its kind's is an error. Framing is
+//! checked everywhere it is walked (every key, every length against the bytes left); the
+//! insides of skipped length-delimited fields are not (DynamicMessage rejected a message whose
+//! unread parts were corrupt; this reads it). Where the two differ on purpose: more than
+//! [`MAX_OBJECTS`] objects or a message over 4 GiB is an error here; and a map field with a
+//! wire type other than length-delimited is skipped by its wire type here, while prost-reflect
+//! reads a map entry regardless and so parses the bytes after it differently.
 //! `tests` and the `fleet` fuzz target check the two agree wherever DynamicMessage decodes.
 
 use prost_reflect::{FieldDescriptor, Kind, MessageDescriptor, Value};
@@ -165,6 +169,9 @@ enum Act {
 #[derive(Debug, Clone, Default)]
 struct Node {
     fields: Vec<(u32, Act)>,
+    /// (seen, wanted): a field of a oneof clears the oneof's other members, so seeing `seen`
+    /// resets the wanted member `wanted` to its default (as DynamicMessage does).
+    resets: Vec<(u32, u32)>,
 }
 
 impl Node {
@@ -172,6 +179,18 @@ impl Node {
         self.fields
             .iter()
             .find_map(|(n, a)| (*n == number).then_some(a))
+    }
+    /// Notes the oneof siblings of wanted field `f` of this node's message.
+    fn note_oneof(&mut self, f: &FieldDescriptor) {
+        let Some(o) = f.containing_oneof() else {
+            return;
+        };
+        for g in o.fields() {
+            let r = (g.number(), f.number());
+            if g.number() != f.number() && !self.resets.contains(&r) {
+                self.resets.push(r);
+            }
+        }
     }
     fn entry(&mut self, number: u32, make: impl FnOnce() -> Act) -> &mut Act {
         let i = match self.fields.iter().position(|(n, _)| *n == number) {
@@ -265,11 +284,13 @@ impl Plan {
         // The nodes down to the list, then the list itself.
         let mut node = &mut plan.root;
         for f in &fs[..fs.len() - 1] {
+            node.note_oneof(f);
             node = match node.entry(f.number(), || Act::Nested(Node::default(), f.is_group())) {
                 Act::Nested(n, _) => n,
                 _ => return plan,
             };
         }
+        node.note_oneof(last);
         node.fields
             .push((last.number(), Act::List(inner, last.is_group())));
         plan
@@ -322,6 +343,7 @@ fn insert(node: &mut Node, fs: &[FieldDescriptor], slot: u8) {
     let (last, init) = fs.split_last().expect("a path has a field");
     let mut node = node;
     for f in init {
+        node.note_oneof(f);
         node = match node.entry(f.number(), || Act::Nested(Node::default(), f.is_group())) {
             Act::Nested(n, _) => n,
             // A field number is one kind in one schema: nested here means nested everywhere.
@@ -329,6 +351,7 @@ fn insert(node: &mut Node, fs: &[FieldDescriptor], slot: u8) {
         };
     }
     let leaf = Leaf::of(&last.kind()).expect("a scalar path");
+    node.note_oneof(last);
     if let Act::Leaf(slots, _) = node.entry(last.number(), || Act::Leaf(Vec::new(), leaf)) {
         slots.push(slot);
     }
@@ -420,6 +443,13 @@ impl Walk<'_, '_> {
                     _ => Err(format!("end of group {number} where none is open")),
                 };
             }
+            for &(seen, wanted) in &node.resets {
+                if seen == number
+                    && let Some(a) = node.get(wanted)
+                {
+                    self.reset(a, obj);
+                }
+            }
             match node.get(number) {
                 None => self.skip(wire, number, end, 0)?,
                 Some(Act::Leaf(slots, leaf)) => {
@@ -461,6 +491,28 @@ impl Walk<'_, '_> {
             Some(g) => Err(format!("group {g} is not closed")),
             None if self.pos == end => Ok(()),
             None => Err("a field runs past the end of its message".into()),
+        }
+    }
+
+    /// Sets what `act` fills back to its defaults (a oneof member cleared by a sibling): its
+    /// slots, the slots under a nested message, the objects of the list.
+    fn reset(&mut self, act: &Act, obj: Option<usize>) {
+        match act {
+            Act::Leaf(slots, _) => {
+                let (target, defaults) = match obj {
+                    None => (&mut self.out.top, &self.plan.top_defaults),
+                    Some(k) => (&mut self.out.objects[k], &self.plan.obj_defaults),
+                };
+                for &s in slots {
+                    target[s as usize] = defaults[s as usize];
+                }
+            }
+            Act::Nested(inner, _) => {
+                for (_, a) in &inner.fields {
+                    self.reset(a, obj);
+                }
+            }
+            Act::List(..) => self.out.n_objects = 0,
         }
     }
 
