@@ -10,7 +10,7 @@ mod staging;
 
 pub use atomic::AtomicFile;
 pub use columns::Columns;
-pub use parquet::{BatchWriter, ParquetFile, open_parquet, read_batches, read_row_group};
+pub use parquet::{BatchWriter, ParquetFile, open_parquet, read_batches};
 pub use staging::{MARKER, NOT_EMPTY, NOT_OURS, Staging};
 
 /// A CSV field, quoted (RFC 4180) when it holds a comma, a quote or a newline.

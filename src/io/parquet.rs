@@ -120,12 +120,6 @@ pub fn open_parquet(path: &Path) -> Result<ParquetRecordBatchReaderBuilder<File>
     })
 }
 
-/// The record batches of row group `i` of a Parquet file (parses the footer: to read many row
-/// groups of one file, open it once as a [`ParquetFile`]).
-pub fn read_row_group(path: &Path, i: usize) -> Result<Vec<RecordBatch>> {
-    ParquetFile::open(path)?.row_group(i)
-}
-
 /// A Parquet file whose footer has been parsed once, read one row group at a time.
 ///
 /// The footer holds every row group's metadata, so it grows with the row groups: a frame table

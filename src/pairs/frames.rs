@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use super::{Pair, batches_to_pairs, frame_schema, pairs_to_batch};
 use crate::Result;
-use crate::io::{BatchWriter, ParquetFile, open_parquet, read_batches};
+use crate::io::{BatchWriter, ParquetFile, read_batches};
 
 /// Writes the frame table (see `schemas/frames.md`) one group of pairs at a time, e.g. one
 /// recording at a time: each [`FrameWriter::write`] is one Parquet row group, which
@@ -49,17 +49,6 @@ impl FrameWriter {
 pub fn read_frames(path: impl AsRef<Path>) -> Result<Vec<Pair>> {
     let path = path.as_ref();
     batches_to_pairs(&read_batches(path)?, path)
-}
-
-/// Row groups of a frame table (one per [`FrameWriter::write`]).
-pub fn frame_groups(path: impl AsRef<Path>) -> Result<usize> {
-    Ok(open_parquet(path.as_ref())?.metadata().num_row_groups())
-}
-
-/// The pairs of row group `i` of a frame table written by [`FrameWriter`] (parses the footer:
-/// to read many groups, open the table once as a [`FrameTable`]).
-pub fn read_frame_group(path: impl AsRef<Path>, i: usize) -> Result<Vec<Pair>> {
-    FrameTable::open(path)?.group(i)
 }
 
 /// A frame table opened once (its footer parsed once) and read one row group (one group of

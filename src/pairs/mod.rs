@@ -9,6 +9,6 @@ mod summary;
 mod table;
 
 pub use extract::{ExtractOptions, Rules};
-pub use frames::{FrameTable, FrameWriter, frame_groups, read_frame_group, read_frames};
+pub use frames::{FrameTable, FrameWriter, read_frames};
 pub use summary::{ExtractionSummary, SourceSummary};
 pub use table::{Pair, Samples, batches_to_pairs, frame_schema, pairs_to_batch};

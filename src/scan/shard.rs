@@ -36,7 +36,7 @@ use crate::intensity::table::PairScores;
 use crate::io::{AtomicFile, BatchWriter, Staging, read_batches};
 use crate::model::GmrModel;
 use crate::pairs::quality::Flag;
-use crate::pairs::{ExtractOptions, SourceSummary, frame_groups};
+use crate::pairs::{ExtractOptions, FrameTable, SourceSummary};
 use crate::sample::Per;
 use crate::{Error, Result};
 
@@ -685,7 +685,9 @@ fn read_partial(dir: &Path, model: &GmrModel) -> Result<(Manifest, Partial)> {
     }
     let frames = dir.join("frames.parquet");
     let groups: Vec<usize> = m.inputs.iter().filter_map(|e| e.row_group).collect();
-    if groups != (0..groups.len()).collect::<Vec<_>>() || frame_groups(&frames)? != groups.len() {
+    if groups != (0..groups.len()).collect::<Vec<_>>()
+        || FrameTable::open(&frames)?.groups() != groups.len()
+    {
         return Err(Error::input(
             &frames,
             format!(

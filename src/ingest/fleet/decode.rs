@@ -731,6 +731,23 @@ mod tests {
         compared
     }
 
+    /// 4000 random messages of `fields` (some damaged) read both ways; at least 1200 of them
+    /// must decode whole, so that the comparison covers enough of them.
+    fn compare(rng: &mut StdRng, desc: &MessageDescriptor, ego: bool, fields: &[Known<'_>]) {
+        let msgs: Vec<Vec<u8>> = (0..4000)
+            .map(|_| {
+                let m = message(rng, fields);
+                damage(rng, m)
+            })
+            .collect();
+        let n = check(desc, ego, &msgs);
+        assert!(
+            n > 1200,
+            "only {n} of 4000 messages of {} decoded whole",
+            desc.full_name()
+        );
+    }
+
     #[test]
     fn projection_reads_what_the_whole_message_reads() {
         let pool = pool();
@@ -770,14 +787,7 @@ mod tests {
             (11, 1, &|_| vec![]),
             (12, 2, &kin),
         ];
-        let msgs: Vec<Vec<u8>> = (0..4000)
-            .map(|_| {
-                let m = message(&mut rng, &ego_fields);
-                damage(&mut rng, m)
-            })
-            .collect();
-        let n = check(&ego, true, &msgs);
-        assert!(n > 1200, "only {n} of 4000 ego messages decoded whole");
+        compare(&mut rng, &ego, true, &ego_fields);
 
         let obj = |rng: &mut StdRng| {
             let f: [Known<'_>; 8] = [
@@ -797,14 +807,7 @@ mod tests {
             message(rng, &f)
         };
         let list_fields: [Known<'_>; 2] = [(1, 0, &|_| vec![]), (3, 2, &wrap)];
-        let msgs: Vec<Vec<u8>> = (0..4000)
-            .map(|_| {
-                let m = message(&mut rng, &list_fields);
-                damage(&mut rng, m)
-            })
-            .collect();
-        let n = check(&list, false, &msgs);
-        assert!(n > 1200, "only {n} of 4000 object lists decoded whole");
+        compare(&mut rng, &list, false, &list_fields);
     }
 
     /// Paths that are not in the schema or do not end at a singular scalar read as absent, as
