@@ -4,6 +4,13 @@
 
 use std::path::{Path, PathBuf};
 
+/// `fuzz/` of the checkout under test. Read when the test runs (cargo sets CARGO_MANIFEST_DIR
+/// for it), not baked in when it is built: a test binary that a shared target directory reuses
+/// from another clone would otherwise read that clone's files, or fail where it is gone.
+fn fuzz_dir() -> PathBuf {
+    PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| ".".into())).join("fuzz")
+}
+
 fn inputs(dir: &Path) -> Vec<PathBuf> {
     let Ok(rd) = std::fs::read_dir(dir) else {
         return Vec::new();
@@ -18,7 +25,7 @@ fn inputs(dir: &Path) -> Vec<PathBuf> {
 
 /// The kept corpus of `target`: the files `corpus/<target>/*` of fuzz/corpus.tar.zst.
 fn corpus(target: &str) -> Vec<(String, Vec<u8>)> {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus.tar.zst");
+    let path = fuzz_dir().join("corpus.tar.zst");
     let file = std::fs::File::open(&path).expect("fuzz/corpus.tar.zst");
     let mut tar = tar::Archive::new(zstd::Decoder::new(file).unwrap());
     let prefix = format!("corpus/{target}/");
@@ -36,7 +43,7 @@ fn corpus(target: &str) -> Vec<(String, Vec<u8>)> {
 }
 
 fn replay(target: &str) {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz");
+    let root = fuzz_dir();
     let mut all = corpus(target);
     assert!(
         all.len() >= 10,
@@ -71,11 +78,10 @@ fn replay(target: &str) {
 fn every_target_has_a_replay() {
     let mut names: Vec<&str> = cf_scan::fuzzing::TARGETS.to_vec();
     names.sort();
-    let mut bins: Vec<String> =
-        inputs(&Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/fuzz_targets"))
-            .iter()
-            .filter_map(|p| p.file_stem().map(|s| s.to_string_lossy().to_string()))
-            .collect();
+    let mut bins: Vec<String> = inputs(&fuzz_dir().join("fuzz_targets"))
+        .iter()
+        .filter_map(|p| p.file_stem().map(|s| s.to_string_lossy().to_string()))
+        .collect();
     bins.sort();
     assert_eq!(
         bins, names,
