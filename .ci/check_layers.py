@@ -7,7 +7,7 @@ import sys
 
 # Bottom to top; modules on one line are one layer and may not import each other in a cycle.
 LAYERS = [
-    ["error", "stats", "linalg"],
+    ["error", "stats", "linalg", "simd"],
     ["io"],
     ["pairs"],
     ["ingest"],

@@ -3,7 +3,8 @@
 //! Layers, each importing only from those before it (`docs/architecture.md`):
 //!
 //! 1. [`error`], [`stats`] (quantiles, ranks, ROC AUC), [`linalg`] (Cholesky, triangular
-//!    solve), [`io`] (atomic files, staged output directories, Parquet, rerun files).
+//!    solve), [`simd`] (which vector build of the hot loops runs), [`io`] (atomic files,
+//!    staged output directories, Parquet, rerun files).
 //! 2. [`pairs`]: the canonical frame table of leader/follower pairs, in memory and on disk.
 //! 3. [`ingest`]: each input format with its extraction rules (highD, pair tables, frame
 //!    tables, fleet logs: the fleet format's schema, reader and writer in [`ingest::fleet`]).
@@ -34,6 +35,7 @@ pub mod pairs;
 pub mod report;
 pub mod sample;
 pub mod scan;
+pub mod simd;
 pub mod stats;
 pub mod study;
 pub mod synth;

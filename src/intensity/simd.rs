@@ -5,54 +5,7 @@ use super::mixture::MixtureScorer;
 use super::rules::Quad;
 use super::scorer::Scratch;
 
-/// The builds of the quadrature's node loops: the same Rust code compiled for the baseline
-/// target (SSE2 on x86-64), for AVX2 and for AVX-512, chosen at run time. No fused
-/// multiply-adds are used (Rust does not contract `a * b + c`) and the node sums keep their
-/// eight partial sums whatever the vector width, so all builds give the same bits (tested).
-/// `CF_SCAN_SIMD=baseline|avx2|avx512` picks a narrower build than the CPU allows (for
-/// benchmarks); a wider one than the CPU has is never used.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Simd {
-    /// The target's baseline (SSE2 on x86-64: 4 nodes per instruction).
-    Baseline,
-    /// AVX2: 8 nodes per instruction.
-    Avx2,
-    /// AVX-512 (F, VL, DQ): 16 nodes per instruction.
-    Avx512,
-}
-
-impl Simd {
-    /// The widest build this CPU runs, capped by `CF_SCAN_SIMD`.
-    pub fn detect() -> Simd {
-        let cap = match std::env::var("CF_SCAN_SIMD").as_deref() {
-            Ok("baseline") | Ok("sse2") => Simd::Baseline,
-            Ok("avx2") => Simd::Avx2,
-            _ => Simd::Avx512,
-        };
-        Simd::supported()
-            .into_iter()
-            .rfind(|s| *s as u8 <= cap as u8)
-            .unwrap_or(Simd::Baseline)
-    }
-
-    /// The builds this CPU can run, narrowest first.
-    pub fn supported() -> Vec<Simd> {
-        let mut v = vec![Simd::Baseline];
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                v.push(Simd::Avx2);
-                if std::arch::is_x86_feature_detected!("avx512f")
-                    && std::arch::is_x86_feature_detected!("avx512vl")
-                    && std::arch::is_x86_feature_detected!("avx512dq")
-                {
-                    v.push(Simd::Avx512);
-                }
-            }
-        }
-        v
-    }
-}
+pub use crate::simd::Simd;
 
 impl MixtureScorer {
     /// One level's JS: the rule `quad` over every component of f and g, in the widest build

@@ -2,16 +2,15 @@
 //! a covariance floor (`reg_covar`, as scikit-learn's) and standardisation inside EM.
 //!
 //! Written here rather than taken from linfa-clustering: the fit must be deterministic for a seed
-//! whatever the thread count (sufficient statistics are summed per fixed chunk, in chunk order),
-//! and it works in standardised space and returns the model in physical units, which that crate
+//! whatever the thread count (sufficient statistics are summed per fixed block, in block order:
+//! `estep`), and it works in standardised space and returns the model in physical units, which that crate
 //! does not do.
 
-use nalgebra::DMatrix;
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
-use rayon::prelude::*;
 
 use super::Gmm;
+use super::estep::{Blocks, Stats, e_step, nearest, prepare};
 use crate::error::ModelError;
 use crate::{Error, Result};
 
@@ -61,100 +60,6 @@ pub struct FitReport {
     pub runs: Vec<f64>,
 }
 
-const CHUNK: usize = 512;
-
-/// Cholesky factor (row-major lower triangle, D×D) and log-determinant of a covariance.
-fn cholesky(cov: &[f64], d: usize) -> Option<(Vec<f64>, f64)> {
-    crate::linalg::chol(&DMatrix::from_row_slice(d, d, cov))
-}
-
-/// log N(x; mu, L Lᵀ) with L row-major lower triangular; `z` is scratch of length d.
-#[inline]
-pub(crate) fn log_gauss(x: &[f64], mu: &[f64], l: &[f64], logdet: f64, z: &mut [f64]) -> f64 {
-    let d = x.len();
-    let q = crate::linalg::forward_mahalanobis(x, mu, l, z);
-    -0.5 * (q + logdet + d as f64 * (2.0 * std::f64::consts::PI).ln())
-}
-
-fn logsumexp(v: &[f64]) -> f64 {
-    let m = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    if !m.is_finite() {
-        return m;
-    }
-    m + v.iter().map(|x| (x - m).exp()).sum::<f64>().ln()
-}
-
-struct Stats {
-    ll: f64,
-    nk: Vec<f64>,
-    sx: Vec<f64>,
-    sxx: Vec<f64>,
-}
-
-/// E-step plus the sufficient statistics of the M-step, over `x` (row-major n×d).
-fn e_step(x: &[f64], d: usize, g: &Gmm, chol: &[(Vec<f64>, f64)]) -> Stats {
-    let k = g.weights.len();
-    let logw: Vec<f64> = g.weights.iter().map(|w| w.ln()).collect();
-    let parts: Vec<Stats> = x
-        .par_chunks(CHUNK * d)
-        .map(|chunk| {
-            let mut st = Stats {
-                ll: 0.0,
-                nk: vec![0.0; k],
-                sx: vec![0.0; k * d],
-                sxx: vec![0.0; k * d * d],
-            };
-            let mut z = vec![0.0; d];
-            let mut lp = vec![0.0; k];
-            for row in chunk.chunks_exact(d) {
-                for c in 0..k {
-                    lp[c] = logw[c] + log_gauss(row, &g.means[c], &chol[c].0, chol[c].1, &mut z);
-                }
-                let lse = logsumexp(&lp);
-                st.ll += lse;
-                for c in 0..k {
-                    let r = (lp[c] - lse).exp();
-                    if r < 1e-300 {
-                        continue;
-                    }
-                    st.nk[c] += r;
-                    let sx = &mut st.sx[c * d..(c + 1) * d];
-                    let sxx = &mut st.sxx[c * d * d..(c + 1) * d * d];
-                    for i in 0..d {
-                        let ri = r * row[i];
-                        sx[i] += ri;
-                        let srow = &mut sxx[i * d..i * d + i + 1];
-                        for (s, xj) in srow.iter_mut().zip(&row[..=i]) {
-                            *s += ri * xj;
-                        }
-                    }
-                }
-            }
-            st
-        })
-        .collect();
-    // Summed in chunk order: the same result whatever the number of threads.
-    let mut total = Stats {
-        ll: 0.0,
-        nk: vec![0.0; k],
-        sx: vec![0.0; k * d],
-        sxx: vec![0.0; k * d * d],
-    };
-    for p in parts {
-        total.ll += p.ll;
-        for (a, b) in total.nk.iter_mut().zip(&p.nk) {
-            *a += b;
-        }
-        for (a, b) in total.sx.iter_mut().zip(&p.sx) {
-            *a += b;
-        }
-        for (a, b) in total.sxx.iter_mut().zip(&p.sxx) {
-            *a += b;
-        }
-    }
-    total
-}
-
 fn m_step(st: &Stats, d: usize, n: usize, reg: &[f64]) -> Gmm {
     let k = st.nk.len();
     let mut g = Gmm {
@@ -191,12 +96,13 @@ fn m_step(st: &Stats, d: usize, n: usize, reg: &[f64]) -> Gmm {
 /// k-means initialisation sees the data).
 fn kmeans_init(
     x: &[f64],
-    d: usize,
+    blocks: &Blocks,
     k: usize,
     reg: &[f64],
     metric: &[f64],
     rng: &mut Xoshiro256PlusPlus,
 ) -> Gmm {
+    let d = blocks.dim();
     let n = x.len() / d;
     let row = |i: usize| &x[i * d..(i + 1) * d];
     let dist2 = |a: &[f64], b: &[f64]| {
@@ -227,17 +133,7 @@ fn kmeans_init(
     }
     let mut labels = vec![0usize; n];
     for _ in 0..30 {
-        let new: Vec<usize> = (0..n)
-            .into_par_iter()
-            .map(|i| {
-                let r = row(i);
-                (0..k)
-                    .map(|c| (c, dist2(r, &centers[c])))
-                    .min_by(|a, b| a.1.total_cmp(&b.1))
-                    .expect("k > 0")
-                    .0
-            })
-            .collect();
+        let new = nearest(blocks, &centers, metric);
         let changed = new != labels;
         labels = new;
         let mut sums = vec![vec![0.0; d]; k];
@@ -258,12 +154,7 @@ fn kmeans_init(
         }
     }
     // Hard responsibilities -> first parameters.
-    let mut st = Stats {
-        ll: 0.0,
-        nk: vec![0.0; k],
-        sx: vec![0.0; k * d],
-        sxx: vec![0.0; k * d * d],
-    };
+    let mut st = Stats::zero(k, d);
     for i in 0..n {
         let c = labels[i];
         let r = row(i);
@@ -335,6 +226,7 @@ pub fn fit(data: &[f64], d: usize, opts: &FitOptions) -> Result<(Gmm, FitReport)
         .flat_map(|r| (0..d).map(|i| (r[i] - mean[i]) / sd[i]).collect::<Vec<_>>())
         .collect();
 
+    let blocks = Blocks::new(&z, d);
     // The physical-units floor, seen in standardised units.
     let reg_z: Vec<f64> = sd.iter().map(|s| opts.reg_covar / (s * s)).collect();
     let mut best: Option<(Gmm, f64, usize, bool)> = None;
@@ -348,21 +240,19 @@ pub fn fit(data: &[f64], d: usize, opts: &FitOptions) -> Result<(Gmm, FitReport)
         let ones = vec![1.0; d];
         let sd2: Vec<f64> = sd.iter().map(|s| s * s).collect();
         let metric = if run == 0 { &sd2 } else { &ones };
-        let mut g = kmeans_init(&z, d, k, &reg_z, metric, &mut rng);
+        let mut g = kmeans_init(&z, &blocks, k, &reg_z, metric, &mut rng);
         let mut prev = f64::NEG_INFINITY;
         let mut converged = false;
         let mut iters = 0;
         let mut ll = f64::NEG_INFINITY;
         for it in 0..opts.max_iter {
-            let chol: Option<Vec<(Vec<f64>, f64)>> =
-                g.covs.iter().map(|c| cholesky(c, d)).collect();
-            let Some(chol) = chol else {
+            let Some(comps) = prepare(&g) else {
                 return Err(ModelError::LostPositiveDefiniteness {
                     reg_covar: opts.reg_covar,
                 }
                 .into());
             };
-            let st = e_step(&z, d, &g, &chol);
+            let st = e_step(&blocks, &comps, true);
             ll = st.ll / n as f64;
             iters = it + 1;
             if (ll - prev).abs() < opts.tol {
@@ -417,19 +307,55 @@ pub fn fit(data: &[f64], d: usize, opts: &FitOptions) -> Result<(Gmm, FitReport)
 
 /// Mean log-likelihood per row of `data` under `g` (physical units).
 pub fn mean_log_likelihood(g: &Gmm, data: &[f64]) -> Result<f64> {
-    let d = g.dim;
-    let chol: Option<Vec<(Vec<f64>, f64)>> = g.covs.iter().map(|c| cholesky(c, d)).collect();
-    let chol = chol.ok_or_else(|| ModelError::NotPositiveDefinite {
+    let comps = prepare(g).ok_or_else(|| ModelError::NotPositiveDefinite {
         what: "a covariance of the model".into(),
     })?;
-    let st = e_step(data, d, g, &chol);
-    Ok(st.ll / (data.len() / d) as f64)
+    let blocks = Blocks::new(data, g.dim);
+    let st = e_step(&blocks, &comps, false);
+    Ok(st.ll / blocks.rows() as f64)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use rand_distr::StandardNormal;
+
+    #[test]
+    fn the_fit_does_not_depend_on_the_thread_count() {
+        // Several blocks of windows (estep::BLOCK rows each), three components in 5-D.
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(9);
+        let mut data = Vec::new();
+        for i in 0..3000 {
+            let m = [0.0, 4.0, -3.0][i % 3];
+            for j in 0..5 {
+                let e: f64 = rng.sample(StandardNormal);
+                data.push(m * (j as f64 - 2.0) + (1.0 + 0.3 * j as f64) * e);
+            }
+        }
+        let opts = FitOptions {
+            components: 3,
+            n_init: 2,
+            ..Default::default()
+        };
+        let on = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| fit(&data, 5, &opts).unwrap())
+        };
+        let ((a, ra), (b, rb)) = (on(1), on(2));
+        assert_eq!(ra, rb);
+        let bits = |g: &Gmm| -> Vec<u64> {
+            g.weights
+                .iter()
+                .chain(g.means.iter().flatten())
+                .chain(g.covs.iter().flatten())
+                .map(|v| v.to_bits())
+                .collect()
+        };
+        assert_eq!(bits(&a), bits(&b));
+    }
 
     #[test]
     fn recovers_two_separated_gaussians() {

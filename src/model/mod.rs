@@ -2,6 +2,7 @@
 //! (`schemas/gmr-model.schema.json`).
 
 pub mod em;
+mod estep;
 pub mod train;
 
 use std::path::Path;
