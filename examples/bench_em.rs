@@ -51,8 +51,12 @@ fn main() {
         take("--train-pairs").map_or(200, |v| v.parse().expect("--train-pairs"));
     let repeats: usize = take("--repeats").map_or(1, |v| v.parse().expect("--repeats"));
     let python = take("--python").unwrap_or_else(|| "python3".into());
-    let tmp = std::env::temp_dir().join(format!("cf-scan-bench-em-{}", std::process::id()));
-    std::fs::create_dir_all(&tmp).expect("temp dir");
+    // Removed when dropped, also when the bench fails (a recording is 250 MB).
+    let scratch = tempfile::Builder::new()
+        .prefix("cf-scan-bench-em-")
+        .tempdir()
+        .expect("temp dir");
+    let tmp = scratch.path().to_path_buf();
 
     // (name, input directories or files)
     let sets: Vec<(String, Vec<PathBuf>)> = if args.is_empty() {
@@ -128,7 +132,7 @@ fn main() {
             s.0 / o.0
         );
     }
-    std::fs::remove_dir_all(&tmp).ok();
+    drop(scratch);
 }
 
 /// Times scikit-learn on the windows in `npy`: (seconds, mean log-likelihood, iterations).
