@@ -264,8 +264,12 @@ fn main() {
         return;
     }
     let mb: u64 = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(1100);
-    let dir = std::env::temp_dir().join(format!("cf-scan-bench-fleet-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    // Removed when dropped, also when the bench fails.
+    let scratch = tempfile::Builder::new()
+        .prefix("cf-scan-bench-fleet-")
+        .tempdir()
+        .expect("temp dir");
+    let dir = scratch.path().to_path_buf();
     let me = std::env::current_exe().unwrap();
     for (size, format) in [
         (mb / 4, "protobuf"),
@@ -297,5 +301,5 @@ fn main() {
         }
         std::fs::remove_file(&path).unwrap();
     }
-    let _ = std::fs::remove_dir_all(&dir);
+    drop(scratch);
 }

@@ -19,7 +19,12 @@ fn main() {
         .nth(1)
         .and_then(|a| a.parse().ok())
         .unwrap_or(15.0);
-    let tmp = std::env::temp_dir().join(format!("cf-scan-bench-{}", std::process::id()));
+    // Removed when dropped, also when the bench fails.
+    let scratch = tempfile::Builder::new()
+        .prefix("cf-scan-bench-")
+        .tempdir()
+        .expect("temp dir");
+    let tmp = scratch.path().to_path_buf();
     let t0 = Instant::now();
     let recs = generate(
         &tmp,
@@ -81,5 +86,5 @@ fn main() {
             rows / 1e6 / total
         );
     }
-    let _ = std::fs::remove_dir_all(&tmp);
+    drop(scratch);
 }

@@ -28,7 +28,12 @@ fn main() {
         GmrModel::read(std::path::Path::new(&path)).expect("model")
     });
     let args: Vec<std::path::PathBuf> = args.into_iter().map(Into::into).collect();
-    let tmp = std::env::temp_dir().join(format!("cf-scan-bench-int-{}", std::process::id()));
+    // Removed when dropped, also when the bench fails.
+    let scratch = tempfile::Builder::new()
+        .prefix("cf-scan-bench-int-")
+        .tempdir()
+        .expect("temp dir");
+    let tmp = scratch.path().to_path_buf();
     let inputs = if args.is_empty() {
         let o = cf_scan::synth::SynthOptions {
             minutes: 10.0,
@@ -168,5 +173,5 @@ fn main() {
             sums[i]
         );
     }
-    let _ = std::fs::remove_dir_all(&tmp);
+    drop(scratch);
 }

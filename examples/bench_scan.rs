@@ -21,7 +21,12 @@ fn main() {
         .nth(1)
         .and_then(|a| a.parse().ok())
         .unwrap_or(15.0);
-    let tmp = std::env::temp_dir().join(format!("cf-scan-bench-scan-{}", std::process::id()));
+    // Removed when dropped, also when the bench fails.
+    let scratch = tempfile::Builder::new()
+        .prefix("cf-scan-bench-scan-")
+        .tempdir()
+        .expect("temp dir");
+    let tmp = scratch.path().to_path_buf();
     let data = tmp.join("data");
     let t = Instant::now();
     generate(
@@ -78,5 +83,5 @@ fn main() {
         fps / threads,
         s["frames"].as_f64().unwrap_or(0.0) / total
     );
-    let _ = std::fs::remove_dir_all(&tmp);
+    drop(scratch);
 }

@@ -41,7 +41,12 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let n_pairs: usize = args.next().and_then(|a| a.parse().ok()).unwrap_or(20);
     let runs: usize = args.next().and_then(|a| a.parse().ok()).unwrap_or(20);
-    let tmp = std::env::temp_dir().join(format!("cf-scan-bench-sim-{}", std::process::id()));
+    // Removed when dropped, also when the bench fails.
+    let scratch = tempfile::Builder::new()
+        .prefix("cf-scan-bench-sim-")
+        .tempdir()
+        .expect("temp dir");
+    let tmp = scratch.path().to_path_buf();
     let data = tmp.join("data");
     generate(
         &data,
@@ -57,7 +62,7 @@ fn main() {
     for input in resolve(std::slice::from_ref(&data)).expect("inputs").inputs {
         pairs.extend(read_input(&input, &opts).expect("read").pairs);
     }
-    let _ = std::fs::remove_dir_all(&tmp);
+    drop(scratch);
     let spec = WindowSpec::default();
     let dt = 0.2;
     let (model, _) = train(

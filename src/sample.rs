@@ -83,10 +83,11 @@ pub fn fmt_pct(p: f64) -> String {
 }
 
 /// The frames chosen from one group, as indices into the group's score slice, in increasing
-/// order, with the threshold (None for random subsets and empty selections).
+/// order, with the threshold (None for random subsets and empty selections). Indices are 32-bit
+/// (a scan keeps every subset's rows until it writes them: half the memory of `usize`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Selection {
-    pub rows: Vec<usize>,
+    pub rows: Vec<u32>,
     pub threshold: Option<f64>,
 }
 
@@ -94,7 +95,10 @@ pub struct Selection {
 ///
 /// Scores must be finite (the scorer never returns anything else).
 pub fn select(scores: &[f64], spec: &SubsetSpec, seed: u64) -> Selection {
+    // A scan holds 40 bytes and more per frame in memory: 2^32 frames in one group are far
+    // beyond any machine it runs on.
     let n = scores.len();
+    let n32 = u32::try_from(n).expect("fewer than 2^32 frames in a group");
     let k = spec.size(n);
     if k == 0 {
         return Selection {
@@ -104,10 +108,10 @@ pub fn select(scores: &[f64], spec: &SubsetSpec, seed: u64) -> Selection {
     }
     match spec.kind {
         Kind::Interactive | Kind::NonInteractive => {
-            let mut idx: Vec<usize> = (0..n).collect();
+            let mut idx: Vec<u32> = (0..n32).collect();
             let desc = spec.kind == Kind::Interactive;
-            let cmp = |a: &usize, b: &usize| {
-                let o = scores[*a].total_cmp(&scores[*b]);
+            let cmp = |a: &u32, b: &u32| {
+                let o = scores[*a as usize].total_cmp(&scores[*b as usize]);
                 (if desc { o.reverse() } else { o }).then(a.cmp(b))
             };
             // Partial selection: O(n) average, then only the chosen k are sorted.
@@ -115,10 +119,11 @@ pub fn select(scores: &[f64], spec: &SubsetSpec, seed: u64) -> Selection {
                 idx.select_nth_unstable_by(k - 1, cmp);
                 idx.truncate(k);
             }
-            let threshold =
-                idx.iter()
-                    .map(|&i| scores[i])
-                    .reduce(if desc { f64::min } else { f64::max });
+            let threshold = idx.iter().map(|&i| scores[i as usize]).reduce(if desc {
+                f64::min
+            } else {
+                f64::max
+            });
             idx.sort_unstable();
             Selection {
                 rows: idx,
@@ -128,7 +133,7 @@ pub fn select(scores: &[f64], spec: &SubsetSpec, seed: u64) -> Selection {
         Kind::Random => {
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
             // Partial Fisher–Yates: the first k of a uniform random permutation.
-            let mut idx: Vec<usize> = (0..n).collect();
+            let mut idx: Vec<u32> = (0..n32).collect();
             for i in 0..k {
                 let j = rng.random_range(i..n);
                 idx.swap(i, j);
@@ -305,7 +310,7 @@ mod tests {
         let runs = 20_000;
         for seed in 0..runs {
             for i in select(&s, &sp, group_seed(seed, "p", 10.0)).rows {
-                hits[i] += 1;
+                hits[i as usize] += 1;
             }
         }
         let p = 8.0 / 40.0;

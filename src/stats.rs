@@ -32,10 +32,14 @@ pub fn average_ranks(x: &[f64]) -> Vec<f64> {
 }
 
 /// Twice [`average_ranks`] (an integer: tied values share the mean of their ranks, a multiple
-/// of ½), for fewer than 2^31 values.
-fn doubled_ranks(x: &[f64]) -> Vec<u32> {
+/// of ½): 4 bytes per value rather than 8. `None` from 2^31 values on.
+pub fn doubled_ranks(x: &[f64]) -> Option<Vec<u32>> {
+    if x.len() >= (u32::MAX / 2) as usize {
+        return None;
+    }
     let mut idx: Vec<u32> = (0..x.len() as u32).collect();
-    idx.sort_by(|&a, &b| x[a as usize].total_cmp(&x[b as usize]));
+    // Unstable (no scratch): the order among equal values does not change their ranks.
+    idx.sort_unstable_by(|&a, &b| x[a as usize].total_cmp(&x[b as usize]));
     let mut r = vec![0u32; x.len()];
     let mut i = 0;
     while i < idx.len() {
@@ -49,7 +53,25 @@ fn doubled_ranks(x: &[f64]) -> Vec<u32> {
         }
         i = j + 1;
     }
-    r
+    Some(r)
+}
+
+/// Spearman rank correlation from [`doubled_ranks`] of the two columns (the first
+/// min(len) of each). NaN for fewer than 2 values or a constant column.
+pub fn spearman_doubled(rx: &[u32], ry: &[u32]) -> f64 {
+    let n = rx.len().min(ry.len());
+    if n < 2 {
+        return f64::NAN;
+    }
+    let m = (n as f64 + 1.0) / 2.0;
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for i in 0..n {
+        let (a, b) = (rx[i] as f64 / 2.0 - m, ry[i] as f64 / 2.0 - m);
+        sxy += a * b;
+        sxx += a * a;
+        syy += b * b;
+    }
+    sxy / (sxx * syy).sqrt()
 }
 
 /// Spearman rank correlation (Pearson correlation of average ranks). NaN for fewer than 2
@@ -59,20 +81,12 @@ pub fn spearman(x: &[f64], y: &[f64]) -> f64 {
     if n < 2 {
         return f64::NAN;
     }
+    // The same ranks as `average_ranks`, held as exact integers of half the size.
+    if let (Some(rx), Some(ry)) = (doubled_ranks(&x[..n]), doubled_ranks(&y[..n])) {
+        return spearman_doubled(&rx, &ry);
+    }
     let m = (n as f64 + 1.0) / 2.0;
     let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
-    if n < (u32::MAX / 2) as usize {
-        // The same ranks as `average_ranks`, held as exact integers of half the size: a scan's
-        // millions of frames need 12 bytes each here rather than 24.
-        let (rx, ry) = (doubled_ranks(&x[..n]), doubled_ranks(&y[..n]));
-        for i in 0..n {
-            let (a, b) = (rx[i] as f64 / 2.0 - m, ry[i] as f64 / 2.0 - m);
-            sxy += a * b;
-            sxx += a * a;
-            syy += b * b;
-        }
-        return sxy / (sxx * syy).sqrt();
-    }
     let (rx, ry) = (average_ranks(&x[..n]), average_ranks(&y[..n]));
     for i in 0..n {
         let (a, b) = (rx[i] - m, ry[i] - m);
@@ -125,7 +139,7 @@ mod tests {
     fn doubled_ranks_are_twice_the_average_ranks() {
         let x = [3.0, 1.0, 3.0, f64::NAN, -0.0, 0.0, 2.0, 3.0, 1.0];
         let a = average_ranks(&x);
-        let d = doubled_ranks(&x);
+        let d = doubled_ranks(&x).unwrap();
         for (a, d) in a.iter().zip(&d) {
             assert_eq!(*a * 2.0, *d as f64);
         }

@@ -5,13 +5,14 @@ use std::fs::File;
 use std::path::Path;
 
 use arrow::array::RecordBatch;
-use arrow::datatypes::SchemaRef;
+use arrow::datatypes::{DataType, SchemaRef};
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::{
     ArrowReaderMetadata, ArrowReaderOptions, ParquetRecordBatchReaderBuilder,
 };
 use parquet::basic::{Compression, ZstdLevel};
 use parquet::file::properties::{EnabledStatistics, WriterProperties};
+use parquet::schema::types::ColumnPath;
 
 use crate::io::AtomicFile;
 use crate::{Error, Result};
@@ -45,9 +46,24 @@ impl BatchWriter {
         group_per_flush: bool,
     ) -> Result<Self> {
         let (file, handle) = AtomicFile::create(dest)?;
-        let mut props = WriterProperties::builder().set_compression(Compression::ZSTD(
-            ZstdLevel::try_new(3).expect("valid level"),
-        ));
+        let mut props = WriterProperties::builder()
+            .set_compression(Compression::ZSTD(
+                ZstdLevel::try_new(3).expect("valid level"),
+            ))
+            // Dictionaries for text columns only (pair ids repeat on every row of a pair). A
+            // dictionary of float columns, where nearly every value is new, is dropped for
+            // plain encoding at its size limit, but not before the writer holds it and its hash
+            // table for each column of the row group: 200 MB over a scan's nine subset writers.
+            .set_dictionary_enabled(false);
+        for field in schema.fields() {
+            if matches!(
+                field.data_type(),
+                DataType::Utf8 | DataType::LargeUtf8 | DataType::Utf8View
+            ) {
+                props = props
+                    .set_column_dictionary_enabled(ColumnPath::from(field.name().as_str()), true);
+            }
+        }
         props = if group_per_flush {
             // A row group per flush (per input of a scan) can mean tens of thousands of small
             // groups, whose metadata the writer holds until the footer is written: statistics

@@ -22,10 +22,11 @@ pub struct Findings {
     pub specs: Vec<SubsetSpec>,
     /// `selections[spec][pair]`: rows into the pair's scored frames, and the threshold.
     pub selections: Vec<Vec<Selection>>,
-    /// The sampling score of every eligible frame, sorted.
-    pub eligible_sorted: Vec<f64>,
-    pub sorted_js: Vec<f64>,
-    pub sorted_w2: Vec<f64>,
+    /// Frames eligible for the subsets (with a next sample one period later).
+    pub eligible_frames: usize,
+    /// The distributions of js (nats) and w2 (m/s²) over all scored frames.
+    pub js: Distribution,
+    pub w2: Distribution,
     /// Spearman rank correlation of js and w2 over all frames.
     pub rho: f64,
     /// Population quantile thresholds (percent, top, bottom) of js and w2, one per fraction.
@@ -37,6 +38,57 @@ pub struct Findings {
     pub review: HashMap<usize, Why>,
     /// Pairs with data-quality flags left out of the review.
     pub review_excluded: usize,
+}
+
+/// A score's distribution over all scored frames, reduced to what the summary reports (the
+/// sorted scores themselves are not kept: 8 bytes per frame and score).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Distribution {
+    /// (q, quantile q) for q in [`QUANTILES`].
+    pub quantiles: Vec<(f64, f64)>,
+    pub max: f64,
+    pub mean: f64,
+    /// (threshold, fraction of the frames at or above it), for the thresholds asked for.
+    pub at_least: Vec<(f64, f64)>,
+}
+
+/// The quantiles a [`Distribution`] keeps.
+pub const QUANTILES: [f64; 7] = [0.01, 0.05, 0.25, 0.5, 0.75, 0.95, 0.99];
+/// Fixed js thresholds (nats) of the summary's `fraction_at_least`.
+pub const JS_THRESHOLDS: [f64; 6] = [0.01, 0.05, 0.1, 0.2, 0.3, 0.5];
+/// Fixed w2 thresholds (m/s²) of the summary's `fraction_at_least`.
+pub const W2_THRESHOLDS: [f64; 6] = [0.01, 0.02, 0.05, 0.1, 0.2, 0.5];
+
+impl Distribution {
+    /// Of `sorted` (ascending); `thresholds` gets a fraction each. NaN figures for no values.
+    pub fn of_sorted(sorted: &[f64], thresholds: impl IntoIterator<Item = f64>) -> Distribution {
+        let n = sorted.len().max(1) as f64;
+        Distribution {
+            quantiles: QUANTILES
+                .iter()
+                .map(|&q| (q, stats::quantile_sorted(sorted, q)))
+                .collect(),
+            max: sorted.last().copied().unwrap_or(f64::NAN),
+            mean: sorted.iter().sum::<f64>() / n,
+            at_least: thresholds
+                .into_iter()
+                .map(|th| {
+                    (
+                        th,
+                        (sorted.len() - sorted.partition_point(|&x| x < th)) as f64 / n,
+                    )
+                })
+                .collect(),
+        }
+    }
+
+    /// The fraction at or above `th`, if it was asked for.
+    pub fn fraction_at_least(&self, th: f64) -> Option<f64> {
+        self.at_least
+            .iter()
+            .find(|(t, _)| t.to_bits() == th.to_bits())
+            .map(|&(_, f)| f)
+    }
 }
 
 /// The sampling score of frame `k` of `s`.
@@ -51,7 +103,7 @@ pub fn pick(by: By, s: &Scored, k: usize) -> f64 {
 pub fn sample(scored: &[&Scored], specs: &[SubsetSpec], opts: &ScanOptions) -> Vec<Vec<Selection>> {
     let by = opts.by;
     // Eligible rows of every pair, as indices into its scored frames.
-    let elig_rows: Vec<Vec<usize>> = eligible_rows(scored);
+    let elig_rows: Vec<Vec<u32>> = eligible_rows(scored);
     let mut selections: Vec<Vec<Selection>> = Vec::with_capacity(specs.len());
     for sp in specs {
         let sel: Vec<Selection> = match opts.per {
@@ -59,32 +111,37 @@ pub fn sample(scored: &[&Scored], specs: &[SubsetSpec], opts: &ScanOptions) -> V
                 .par_iter()
                 .zip(&elig_rows)
                 .map(|(s, rows)| {
-                    let vals: Vec<f64> = rows.iter().map(|&k| pick(by, s, k)).collect();
+                    let vals: Vec<f64> = rows.iter().map(|&k| pick(by, s, k as usize)).collect();
                     let seed = group_seed(opts.seed, &s.scores.pair_id, sp.pct);
                     let mut r = select(&vals, sp, seed);
-                    r.rows = r.rows.iter().map(|&j| rows[j]).collect();
+                    r.rows.iter_mut().for_each(|j| *j = rows[*j as usize]);
                     r
                 })
                 .collect(),
             Per::Population => {
-                let mut owner = Vec::new();
-                let mut vals = Vec::new();
-                for (pi, (s, rows)) in scored.iter().zip(&elig_rows).enumerate() {
-                    for &k in rows {
-                        owner.push((pi, k));
-                        vals.push(pick(by, s, k));
-                    }
-                }
+                // The population's frames are the pairs' eligible rows one pair after another;
+                // the chosen indices come sorted, so one walk maps them back to (pair, row).
+                let vals: Vec<f64> = scored
+                    .iter()
+                    .zip(&elig_rows)
+                    .flat_map(|(s, rows)| rows.iter().map(move |&k| pick(by, s, k as usize)))
+                    .collect();
                 let r = select(&vals, sp, group_seed(opts.seed, "population", sp.pct));
+                drop(vals);
                 let mut per: Vec<Selection> = (0..scored.len())
                     .map(|_| Selection {
                         rows: Vec::new(),
                         threshold: r.threshold,
                     })
                     .collect();
+                let (mut pi, mut start) = (0usize, 0usize);
                 for j in r.rows {
-                    let (pi, k) = owner[j];
-                    per[pi].rows.push(k);
+                    let j = j as usize;
+                    while j >= start + elig_rows[pi].len() {
+                        start += elig_rows[pi].len();
+                        pi += 1;
+                    }
+                    per[pi].rows.push(elig_rows[pi][j - start]);
                 }
                 per
             }
@@ -94,10 +151,15 @@ pub fn sample(scored: &[&Scored], specs: &[SubsetSpec], opts: &ScanOptions) -> V
     selections
 }
 
-fn eligible_rows(scored: &[&Scored]) -> Vec<Vec<usize>> {
+fn eligible_rows(scored: &[&Scored]) -> Vec<Vec<u32>> {
     scored
         .iter()
-        .map(|s| (0..s.eligible.len()).filter(|&k| s.eligible[k]).collect())
+        .map(|s| {
+            (0..s.eligible.len())
+                .filter(|&k| s.eligible[k])
+                .map(|k| u32::try_from(k).expect("fewer than 2^32 frames in a pair"))
+                .collect()
+        })
         .collect()
 }
 
@@ -118,26 +180,12 @@ pub fn statistics(
 ) -> Findings {
     let by = opts.by;
     let n: usize = scored.iter().map(|s| s.scores.frame.len()).sum();
-    let mut all_js: Vec<f64> = Vec::with_capacity(n);
-    let mut all_w2: Vec<f64> = Vec::with_capacity(n);
-    for s in scored {
-        all_js.extend_from_slice(&s.scores.js);
-        all_w2.extend_from_slice(&s.scores.w2);
-    }
-    let rho = stats::spearman(&all_js, &all_w2);
     let truth = truth_figures(scored, &selections);
-    let elig_rows = eligible_rows(scored);
-    let mut eligible_sorted: Vec<f64> = scored
+    let eligible_frames = scored
         .iter()
-        .zip(&elig_rows)
-        .flat_map(|(s, rows)| rows.iter().map(move |&k| pick(by, s, k)))
-        .collect();
-    eligible_sorted.sort_by(f64::total_cmp);
-    let mut sorted_js = all_js;
-    sorted_js.sort_by(f64::total_cmp);
-    let mut sorted_w2 = all_w2;
-    sorted_w2.sort_by(f64::total_cmp);
-    // Population quantile thresholds of each score: the lines in the histograms.
+        .map(|s| s.eligible.iter().filter(|e| **e).count())
+        .sum();
+    // Population quantile thresholds of a sorted score: the lines in the histograms.
     let pop_thresholds = |v: &[f64]| -> Vec<(f64, f64, f64)> {
         opts.fractions
             .iter()
@@ -150,8 +198,31 @@ pub fn statistics(
             })
             .collect()
     };
-    let js_lines = pop_thresholds(&sorted_js);
-    let w2_lines = pop_thresholds(&sorted_w2);
+    let tops = |lines: &[(f64, f64, f64)]| lines.iter().map(|l| l.1).collect::<Vec<f64>>();
+    // One score column at a time (8 bytes per frame), only js's ranks (4) kept for the
+    // correlation while w2's column is out.
+    let column = |get: fn(&Scored) -> &[f64]| {
+        let mut v: Vec<f64> = Vec::with_capacity(n);
+        for s in scored {
+            v.extend_from_slice(get(s));
+        }
+        v
+    };
+    let mut all_js = column(|s| &s.scores.js);
+    let rank_js = stats::doubled_ranks(&all_js);
+    all_js.sort_unstable_by(f64::total_cmp);
+    let js_lines = pop_thresholds(&all_js);
+    let js = Distribution::of_sorted(&all_js, JS_THRESHOLDS.into_iter().chain(tops(&js_lines)));
+    drop(all_js);
+    let mut all_w2 = column(|s| &s.scores.w2);
+    let rho = match (rank_js, stats::doubled_ranks(&all_w2)) {
+        (Some(rx), Some(ry)) => stats::spearman_doubled(&rx, &ry),
+        _ => stats::spearman(&column(|s| &s.scores.js), &all_w2),
+    };
+    all_w2.sort_unstable_by(f64::total_cmp);
+    let w2_lines = pop_thresholds(&all_w2);
+    let w2 = Distribution::of_sorted(&all_w2, W2_THRESHOLDS.into_iter().chain(tops(&w2_lines)));
+    drop(all_w2);
     let (review, review_excluded) = choose_review(
         scored,
         opts.review,
@@ -162,9 +233,9 @@ pub fn statistics(
     Findings {
         specs,
         selections,
-        eligible_sorted,
-        sorted_js,
-        sorted_w2,
+        eligible_frames,
+        js,
+        w2,
         rho,
         js_lines,
         w2_lines,
@@ -313,7 +384,7 @@ fn truth_figures(scored: &[&Scored], selections: &[Vec<Selection>]) -> Option<Tr
             let (mut sum, mut n) = (0.0, 0usize);
             for (s, r) in scored.iter().zip(sel) {
                 for &k in &r.rows {
-                    if let Some(x) = s.truth.get(k).map(|t| t.influence)
+                    if let Some(x) = s.truth.get(k as usize).map(|t| t.influence)
                         && x.is_finite()
                     {
                         sum += x;

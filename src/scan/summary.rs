@@ -12,7 +12,7 @@ use crate::report::review::{Why, path_safe};
 use crate::sample::{Kind, Per};
 use crate::stats;
 
-use super::findings::Findings;
+use super::findings::{Distribution, Findings, JS_THRESHOLDS, W2_THRESHOLDS};
 use super::partial::{Partial, Scored};
 use super::read::Outcome;
 use super::{BinOptions, ScanOptions};
@@ -60,26 +60,14 @@ pub fn failed(part: &Partial) -> Vec<(&str, &str)> {
         .collect()
 }
 
-fn quant(v: &[f64]) -> Value {
-    let qs = [0.01, 0.05, 0.25, 0.5, 0.75, 0.95, 0.99];
+fn quant(d: &Distribution) -> Value {
     let mut m = serde_json::Map::new();
-    for q in qs {
-        m.insert(
-            format!("p{}", (q * 100.0) as u32),
-            json!(stats::quantile_sorted(v, q)),
-        );
+    for &(q, v) in &d.quantiles {
+        m.insert(format!("p{}", (q * 100.0).round() as u32), json!(v));
     }
-    m.insert("max".into(), json!(v.last().copied().unwrap_or(f64::NAN)));
-    m.insert(
-        "mean".into(),
-        json!(v.iter().sum::<f64>() / v.len().max(1) as f64),
-    );
+    m.insert("max".into(), json!(d.max));
+    m.insert("mean".into(), json!(d.mean));
     Value::Object(m)
-}
-
-fn frac_at_least(v: &[f64], th: f64) -> f64 {
-    let n = v.len() - v.partition_point(|&x| x < th);
-    n as f64 / v.len().max(1) as f64
 }
 
 fn auc(f: &Findings) -> Value {
@@ -131,7 +119,7 @@ fn subsets_json(f: &Findings, rows: &[usize], opts: &ScanOptions) -> Vec<Value> 
             "kind": sp.kind,
             "percent": if sp.kind == Kind::Random { 2.0 * sp.pct } else { sp.pct },
             "rows": n,
-            "of_eligible_frames": f.eligible_sorted.len(),
+            "of_eligible_frames": f.eligible_frames,
             "threshold": match (opts.per, sp.kind) {
                 (_, Kind::Random) => Value::Null,
                 (Per::Population, _) => json!(ths.first()),
@@ -214,17 +202,14 @@ pub fn summary_json(
     let (n_pairs, n_frames) = part.counts();
     let scored_frames: usize = scored.iter().map(|s| s.scores.frame.len()).sum();
     let model = run.model;
-    let fixed_js = [0.01, 0.05, 0.1, 0.2, 0.3, 0.5];
-    let fixed_w2 = [0.01, 0.02, 0.05, 0.1, 0.2, 0.5];
-    let (sjs, sw2) = (&f.sorted_js, &f.sorted_w2);
-    let lines = |l: &[(f64, f64, f64)], v: &[f64]| -> Vec<Value> {
+    let lines = |l: &[(f64, f64, f64)], d: &Distribution| -> Vec<Value> {
         l.iter()
-            .map(|&(p, top, bot)| json!({"percent": p, "top": top, "fraction_at_least_top": frac_at_least(v, top), "bottom": bot}))
+            .map(|&(p, top, bot)| json!({"percent": p, "top": top, "fraction_at_least_top": d.fraction_at_least(top), "bottom": bot}))
             .collect()
     };
-    let fractions = |ths: &[f64], v: &[f64]| -> Vec<Value> {
+    let fractions = |ths: &[f64], d: &Distribution| -> Vec<Value> {
         ths.iter()
-            .map(|&t| json!({"threshold": t, "fraction": frac_at_least(v, t)}))
+            .map(|&t| json!({"threshold": t, "fraction": d.fraction_at_least(t)}))
             .collect()
     };
     json!({
@@ -254,16 +239,16 @@ pub fn summary_json(
             "threads": rayon::current_num_threads(),
         },
         "intensity": {
-            "js_nats": quant(sjs),
-            "w2_m_s2": quant(sw2),
+            "js_nats": quant(&f.js),
+            "w2_m_s2": quant(&f.w2),
             "spearman_js_w2": f.rho,
             "fraction_at_least": {
-                "js": fractions(&fixed_js, sjs),
-                "w2": fractions(&fixed_w2, sw2),
+                "js": fractions(&JS_THRESHOLDS, &f.js),
+                "w2": fractions(&W2_THRESHOLDS, &f.w2),
             },
             "population_thresholds": {
-                "js": lines(&f.js_lines, sjs),
-                "w2": lines(&f.w2_lines, sw2),
+                "js": lines(&f.js_lines, &f.js),
+                "w2": lines(&f.w2_lines, &f.w2),
             },
         },
         "histograms": histograms_json(part, &opts.bins),
@@ -272,7 +257,7 @@ pub fn summary_json(
             "by": opts.by.name(),
             "seed": opts.seed,
             "fractions_percent": opts.fractions,
-            "eligible_frames": f.eligible_sorted.len(),
+            "eligible_frames": f.eligible_frames,
             "subsets": subsets_json(f, subset_rows, opts),
         },
         "groundtruth_auc": auc(f),

@@ -119,6 +119,7 @@ pub fn write_subsets_and_review(
             for (si, (w, rows)) in writers.iter_mut().enumerate() {
                 let sel = &f.selections[si][pi];
                 for &k in &sel.rows {
+                    let k = k as usize;
                     rows.push(
                         p,
                         s.scores.sample[k],
@@ -143,7 +144,7 @@ pub fn write_subsets_and_review(
                         samples: f.selections[si][pi]
                             .rows
                             .iter()
-                            .map(|&k| s.scores.sample[k])
+                            .map(|&k| s.scores.sample[k as usize])
                             .collect(),
                         threshold: f.selections[si][pi].threshold,
                     })

@@ -177,7 +177,7 @@ fn calibrate_one(
     }
     let mut rows = Vec::with_capacity(sel.rows.len());
     for &j in &sel.rows {
-        let k = elig[j];
+        let k = elig[j as usize];
         let i = s.sample[k];
         subset_rows.push(p, i, s.js[k], s.w2[k], sel.threshold);
         rows.push(Row {
