@@ -118,6 +118,10 @@ pub fn select(scores: &[f64], spec: &SubsetSpec, seed: u64) -> Selection {
             if k < n {
                 idx.select_nth_unstable_by(k - 1, cmp);
                 idx.truncate(k);
+                // The selection is kept until the subsets are written: without this it would
+                // keep the capacity of all n rows (4 B per eligible frame for each of a scan's
+                // nine subsets).
+                idx.shrink_to_fit();
             }
             let threshold = idx.iter().map(|&i| scores[i as usize]).reduce(if desc {
                 f64::min
@@ -139,6 +143,7 @@ pub fn select(scores: &[f64], spec: &SubsetSpec, seed: u64) -> Selection {
                 idx.swap(i, j);
             }
             idx.truncate(k);
+            idx.shrink_to_fit();
             idx.sort_unstable();
             Selection {
                 rows: idx,
@@ -279,6 +284,18 @@ mod tests {
         assert!(r.rows.windows(2).all(|w| w[0] < w[1]));
         assert_eq!(r.threshold, None);
         assert_eq!(select(&s, &spec(Kind::Random, 30.0), 7), r);
+    }
+
+    #[test]
+    fn a_selection_holds_only_its_rows() {
+        // Kept until the subsets are written, for every pair and subset of a scan: its memory
+        // is its rows, not the rows it was chosen from.
+        let s: Vec<f64> = (0..10_000).map(|i| ((i * 7919) % 10_007) as f64).collect();
+        for kind in [Kind::Interactive, Kind::NonInteractive, Kind::Random] {
+            let r = select(&s, &spec(kind, 3.0), 1);
+            assert!(!r.rows.is_empty());
+            assert_eq!(r.rows.capacity(), r.rows.len(), "{kind:?}");
+        }
     }
 
     #[test]

@@ -147,3 +147,42 @@ fn bad_model_files_are_rejected() {
         assert!(listing(&out_dir).is_empty());
     }
 }
+
+/// A scan keeps every pair's score columns until it ends: each holds its frames and no more
+/// (a column grown by pushing holds up to twice its length).
+#[test]
+fn score_columns_hold_their_frames_and_no_more() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = synth_dir(tmp.path(), 1.0, 4);
+    let model = tmp.path().join("model.json");
+    common::fit_small_model(&data, &model, 2);
+    let model = cf_scan::model::GmrModel::read(&model).unwrap();
+    let scorer = cf_scan::intensity::Scorer::for_model(&model, Default::default()).unwrap();
+    let resolved = cf_scan::ingest::resolve(&[data]).unwrap();
+    let opts = cf_scan::ingest::IngestOptions::default();
+    let mut frames = 0;
+    for input in &resolved.inputs {
+        let pairs = cf_scan::ingest::read_input(input, &opts).unwrap().pairs;
+        let which = cf_scan::intensity::Which { js: true, w2: true };
+        let scores = cf_scan::scan::score_pairs(
+            &scorer,
+            &pairs,
+            &model.spec(),
+            model.dt_s,
+            which,
+            false,
+            &cf_scan::scan::Quiet,
+        );
+        for s in &scores {
+            let n = s.sample.len();
+            frames += n;
+            assert_eq!(s.sample.capacity(), n, "{}", s.pair_id);
+            for c in [&s.js, &s.w2, &s.t_s] {
+                assert_eq!((c.len(), c.capacity()), (n, n), "{}", s.pair_id);
+            }
+            assert_eq!((s.frame.len(), s.frame.capacity()), (n, n));
+            assert_eq!(s.cond.capacity(), 0);
+        }
+    }
+    assert!(frames > 1000, "{frames} frames scored");
+}
