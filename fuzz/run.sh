@@ -23,7 +23,17 @@ cargo fuzz build -s none --target-dir "$FUZZ_TARGET_DIR"
 bin="$FUZZ_TARGET_DIR/$(rustc -vV | sed -n 's/^host: //p')/release"
 seeds="$(mktemp -d)"
 work="$(mktemp -d)"
-trap 'rm -rf "$seeds" "$work"' EXIT
+# The targets' scratch directories (src/fuzzing.rs: /dev/shm/cf-scan-fuzz-<pid>-...) of fuzzer
+# processes that have ended; each process sweeps those of earlier ones when it starts, this
+# sweeps the last ones.
+sweep() {
+  for d in /dev/shm/cf-scan-fuzz-* "${TMPDIR:-/tmp}"/cf-scan-fuzz-*; do
+    [ -d "$d" ] || continue
+    pid="${d##*/cf-scan-fuzz-}"; pid="${pid%%-*}"
+    [ -d "/proc/$pid" ] || rm -rf "$d"
+  done
+}
+trap 'rm -rf "$seeds" "$work"; sweep' EXIT
 # The kept corpus: fuzz/corpus.tar.zst (corpus/<target>/..., minimised), unpacked to work in.
 kept="$work/kept"
 mkdir -p "$kept/corpus"

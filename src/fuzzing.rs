@@ -37,21 +37,75 @@ pub fn run(name: &str, data: &[u8]) {
     }
 }
 
-/// A directory of this process and thread for the target's files.
-fn scratch(target: &str) -> PathBuf {
-    let base = if Path::new("/dev/shm").is_dir() {
+/// Where the scratch directories are: /dev/shm (memory) where there is one.
+fn scratch_base() -> PathBuf {
+    if Path::new("/dev/shm").is_dir() {
         PathBuf::from("/dev/shm")
     } else {
         std::env::temp_dir()
-    };
+    }
+}
+
+const SCRATCH_PREFIX: &str = "cf-scan-fuzz-";
+
+/// The digits of this thread's id.
+fn thread_digits() -> String {
     let thread = format!("{:?}", std::thread::current().id());
-    let thread: String = thread.chars().filter(char::is_ascii_digit).collect();
+    thread.chars().filter(char::is_ascii_digit).collect()
+}
+
+/// A directory of this process and thread for the target's files, reused by every run of the
+/// target in this thread (one directory per execution would cost the fuzzer its speed). The
+/// first call in a process removes the scratch directories of processes that have ended: a
+/// fuzzer in fork mode starts a process per job, and one that finds a crash aborts before it
+/// can clean up, so each would otherwise leave its directories behind.
+fn scratch(target: &str) -> PathBuf {
+    static SWEPT: std::sync::Once = std::sync::Once::new();
+    let base = scratch_base();
+    SWEPT.call_once(|| sweep_ended(&base));
     let dir = base.join(format!(
-        "cf-scan-fuzz-{}-{thread}-{target}",
-        std::process::id()
+        "{SCRATCH_PREFIX}{}-{}-{target}",
+        std::process::id(),
+        thread_digits()
     ));
     std::fs::create_dir_all(&dir).expect("scratch directory for fuzzing");
     dir
+}
+
+/// Removes the scratch directories in `base` whose process is no longer running (Linux:
+/// `/proc/<pid>` is gone; elsewhere nothing is removed).
+fn sweep_ended(base: &Path) {
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let Ok(rd) = std::fs::read_dir(base) else {
+        return;
+    };
+    for e in rd.flatten() {
+        let name = e.file_name();
+        let Some(rest) = name.to_str().and_then(|n| n.strip_prefix(SCRATCH_PREFIX)) else {
+            continue;
+        };
+        let Some(pid) = rest.split('-').next().filter(|p| p.parse::<u32>().is_ok()) else {
+            continue;
+        };
+        if !Path::new("/proc").join(pid).exists() {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+}
+
+/// Removes the scratch directories of this process and thread (every target): for a caller
+/// that runs the targets in-process and goes on, such as the corpus replay of `cargo test`.
+pub fn remove_scratch() {
+    for t in TARGETS {
+        let dir = scratch_base().join(format!(
+            "{SCRATCH_PREFIX}{}-{}-{t}",
+            std::process::id(),
+            thread_digits()
+        ));
+        let _ = std::fs::remove_dir_all(dir);
+    }
 }
 
 fn write(path: &Path, data: &[u8]) {
@@ -330,5 +384,46 @@ pub fn config(data: &[u8]) {
             crate::ingest::fleet::FieldMap::from_file(&path),
             &[&path],
         ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_sweep_removes_the_scratch_of_ended_processes_only() {
+        if !Path::new("/proc/self").exists() {
+            return; // Not Linux: the sweep removes nothing, by its doc.
+        }
+        let base = tempfile::tempdir().unwrap();
+        let live = base
+            .path()
+            .join(format!("{SCRATCH_PREFIX}{}-1-mcap", std::process::id()));
+        // Above Linux's largest pid (2^22), so no process has it.
+        let ended = base
+            .path()
+            .join(format!("{SCRATCH_PREFIX}4294967295-1-mcap"));
+        let other = base.path().join("cf-scan-fuzz-notapid-1-mcap");
+        for d in [&live, &ended, &other] {
+            std::fs::create_dir_all(d).unwrap();
+            std::fs::write(d.join("log.mcap"), b"x").unwrap();
+        }
+        sweep_ended(base.path());
+        assert!(live.is_dir() && other.is_dir());
+        assert!(!ended.exists());
+    }
+
+    #[test]
+    fn remove_scratch_removes_this_threads_directories() {
+        run("config", b"{}");
+        let dir = scratch_base().join(format!(
+            "{SCRATCH_PREFIX}{}-{}-config",
+            std::process::id(),
+            thread_digits()
+        ));
+        assert!(dir.is_dir());
+        remove_scratch();
+        assert!(!dir.exists());
     }
 }

@@ -314,19 +314,59 @@ impl Drop for Mount {
     }
 }
 
+/// Set in the copy of this test that runs in a user and mount namespace of its own.
+const IN_NAMESPACE: &str = "CF_SCAN_TEST_IN_MOUNT_NAMESPACE";
+
+/// Where mounting needs privileges this user lacks, the test runs again in a user and mount
+/// namespace of its own (`unshare --user --map-root-user --mount`), where it may mount; only
+/// where that is forbidden too does it skip, with a message that `cargo test` shows (written to
+/// the process's stderr, not the test's captured output). `CF_SCAN_REQUIRE_MOUNT=1` makes that
+/// skip a failure, for a machine that is known to allow it.
 #[test]
 fn full_disk_and_read_only_outputs_fail_clearly_and_leave_nothing() {
     let tmp = tempfile::tempdir().unwrap();
-    let data = common::synth_dir(tmp.path(), 1.0, 7);
-    let d = data.to_str().unwrap();
     let small = tmp.path().join("small");
     if !mount_tmpfs(&small, "64k", false) {
-        eprintln!(
-            "SKIPPED: this machine forbids mounting a tmpfs (mount -t tmpfs failed): no full-disk test"
+        let name = "full_disk_and_read_only_outputs_fail_clearly_and_leave_nothing";
+        let why = if std::env::var_os(IN_NAMESPACE).is_some() {
+            "mount -t tmpfs failed in a user and mount namespace".to_string()
+        } else {
+            match Command::new("unshare")
+                .args(["--user", "--map-root-user", "--mount", "--"])
+                .arg(std::env::current_exe().unwrap())
+                .args(["--exact", name, "--test-threads", "1", "--nocapture"])
+                .env(IN_NAMESPACE, "1")
+                .output()
+            {
+                Ok(o) if o.status.success() => return,
+                Ok(o) if String::from_utf8_lossy(&o.stdout).contains("test result: FAILED") => {
+                    panic!(
+                        "in a user and mount namespace:\n{}{}",
+                        String::from_utf8_lossy(&o.stdout),
+                        String::from_utf8_lossy(&o.stderr)
+                    )
+                }
+                Ok(o) => format!(
+                    "mount -t tmpfs failed, and so did unshare: {}",
+                    String::from_utf8_lossy(&o.stderr).trim()
+                ),
+                Err(e) => format!("mount -t tmpfs failed, and unshare could not run: {e}"),
+            }
+        };
+        if std::env::var_os("CF_SCAN_REQUIRE_MOUNT").is_some_and(|v| v == "1") {
+            panic!("CF_SCAN_REQUIRE_MOUNT=1 and this machine forbids mounting: {why}");
+        }
+        // Past the test harness's capture, so that the skip shows in `cargo test`'s output.
+        use std::io::Write;
+        let _ = writeln!(
+            std::io::stderr(),
+            "SKIPPED {name}: this machine forbids mounting a tmpfs ({why}); no full-disk test"
         );
         return;
     }
     let _m = Mount(small.clone());
+    let data = common::synth_dir(tmp.path(), 1.0, 7);
+    let d = data.to_str().unwrap();
     let ro = tmp.path().join("ro");
     assert!(mount_tmpfs(&ro, "1m", true), "a read-only tmpfs");
     let _r = Mount(ro.clone());

@@ -61,6 +61,7 @@ fn replay(target: &str) {
             failed.push(name.clone());
         }
     }
+    cf_scan::fuzzing::remove_scratch();
     assert!(
         failed.is_empty(),
         "{target}: {} of {} inputs fail (reproduce: fuzz/run.sh builds the target; run its binary on the file):\n{}",
