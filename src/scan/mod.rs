@@ -6,8 +6,8 @@
 //! all. [`scan_part`], [`merge`] and [`write_outputs`] run the same stages over parts of the
 //! inputs (`docs/architecture.md`).
 //!
-//! Memory holds the largest input plus about 11 KB per input and 110 B per scored frame (README,
-//! "Memory"): pairs are written to `frames.parquet` one input (one row group) at a time while a
+//! Memory holds the largest input, about 190 MB that do not grow with the inputs, about 7 KB per
+//! input and 48 B per scored frame (README, "Memory"): pairs are written to `frames.parquet` one input (one row group) at a time while a
 //! reservoir keeps the training pairs, and later stages read the frame table back one row group
 //! at a time through its footer, parsed once.
 
