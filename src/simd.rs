@@ -49,3 +49,36 @@ impl Simd {
         v
     }
 }
+
+/// `simd_builds! { vis fn name(args) -> T = body; }` defines `vis fn name(simd: Simd, args) -> T`,
+/// which runs `body(args)` compiled for the build that `simd` names: the target's baseline,
+/// AVX2 or AVX-512 (`body` is `#[inline(always)]`, so each build gets a copy of its own). It is
+/// the one place where the builds are called, and where the safety argument is made.
+macro_rules! simd_builds {
+    ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) -> $ret:ty = $body:path;) => {
+        $(#[$m])*
+        $vis fn $name(simd: $crate::simd::Simd, $($arg: $ty),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
+                unsafe fn avx512($($arg: $ty),*) -> $ret {
+                    $body($($arg),*)
+                }
+                #[target_feature(enable = "avx2")]
+                unsafe fn avx2($($arg: $ty),*) -> $ret {
+                    $body($($arg),*)
+                }
+                match simd {
+                    // SAFETY: a build other than the baseline is only chosen where the CPU has
+                    // its features (`Simd::detect`, `Simd::supported`).
+                    $crate::simd::Simd::Avx512 => return unsafe { avx512($($arg),*) },
+                    $crate::simd::Simd::Avx2 => return unsafe { avx2($($arg),*) },
+                    $crate::simd::Simd::Baseline => {}
+                }
+            }
+            let _ = simd;
+            $body($($arg),*)
+        }
+    };
+}
+pub(crate) use simd_builds;

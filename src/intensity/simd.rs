@@ -9,35 +9,16 @@ pub use crate::simd::Simd;
 
 impl MixtureScorer {
     /// One level's JS: the rule `quad` over every component of f and g, in the widest build
-    /// of the node loops that the CPU runs (`quadrature`). Returns the bounded estimate (clamped to [0, ln 2]) and the Hershey–Olsen estimate at the
-    /// same nodes (unclamped; −∞ where a density underflows).
+    /// of the node loops that the CPU runs (`quadrature`). Returns the bounded estimate
+    /// (clamped to [0, ln 2]) and the Hershey–Olsen estimate at the same nodes (unclamped; −∞
+    /// where a density underflows). Every build gives the same bits (see [`Simd`]).
     pub(super) fn js_quadrature(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            match self.simd {
-                // SAFETY: the CPU has these features (checked by `Simd::detect`).
-                Simd::Avx512 => return unsafe { self.js_quadrature_avx512(quad, sc) },
-                Simd::Avx2 => return unsafe { self.js_quadrature_avx2(quad, sc) },
-                Simd::Baseline => {}
-            }
-        }
-        self.js_quadrature_body(quad, sc)
+        js_quadrature_in(self.simd, self, quad, sc)
     }
+}
 
-    /// The same code compiled for 512-bit vectors (16 nodes per instruction); the same bits
-    /// as the baseline build (see [`Simd`]).
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
-    unsafe fn js_quadrature_avx512(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
-        self.js_quadrature_body(quad, sc)
-    }
-
-    /// The same code compiled for 256-bit vectors (8 nodes per instruction).
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn js_quadrature_avx2(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
-        self.js_quadrature_body(quad, sc)
-    }
+crate::simd::simd_builds! {
+    fn js_quadrature_in(m: &MixtureScorer, quad: &Quad, sc: &mut Scratch) -> (f64, f64) = MixtureScorer::js_quadrature_body;
 }
 
 #[cfg(test)]

@@ -86,7 +86,7 @@ pub(super) fn nearest(x: &Blocks, centers: &[Vec<f64>], metric: &[f64]) -> Vec<u
         .enumerate()
         .map(|(b, blk)| {
             let rows = (x.n - b * BLOCK).min(BLOCK);
-            let mut v = nearest_block(blk, d, centers, metric, x.simd);
+            let mut v = nearest_block(x.simd, blk, d, centers, metric);
             v.truncate(rows);
             v
         })
@@ -94,41 +94,8 @@ pub(super) fn nearest(x: &Blocks, centers: &[Vec<f64>], metric: &[f64]) -> Vec<u
     parts.concat()
 }
 
-fn nearest_block(
-    blk: &[f64],
-    d: usize,
-    centers: &[Vec<f64>],
-    metric: &[f64],
-    simd: Simd,
-) -> Vec<usize> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        match simd {
-            // SAFETY: the CPU has these features (checked by `Simd::detect`).
-            Simd::Avx512 => return unsafe { nearest_avx512(blk, d, centers, metric) },
-            Simd::Avx2 => return unsafe { nearest_avx2(blk, d, centers, metric) },
-            Simd::Baseline => {}
-        }
-    }
-    let _ = simd;
-    nearest_body(blk, d, centers, metric)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
-unsafe fn nearest_avx512(
-    blk: &[f64],
-    d: usize,
-    centers: &[Vec<f64>],
-    metric: &[f64],
-) -> Vec<usize> {
-    nearest_body(blk, d, centers, metric)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn nearest_avx2(blk: &[f64], d: usize, centers: &[Vec<f64>], metric: &[f64]) -> Vec<usize> {
-    nearest_body(blk, d, centers, metric)
+crate::simd::simd_builds! {
+    fn nearest_block(blk: &[f64], d: usize, centers: &[Vec<f64>], metric: &[f64]) -> Vec<usize> = nearest_body;
 }
 
 #[inline(always)]
@@ -236,7 +203,7 @@ pub(super) fn e_step(x: &Blocks, comps: &[Prepared], with_moments: bool) -> Stat
         .enumerate()
         .map(|(b, blk)| {
             let rows = (x.n - b * BLOCK).min(BLOCK);
-            block_stats(blk, rows, d, comps, with_moments, x.simd)
+            block_stats(x.simd, blk, rows, d, comps, with_moments)
         })
         .collect();
     let mut total = Stats::zero(k, d);
@@ -246,49 +213,8 @@ pub(super) fn e_step(x: &Blocks, comps: &[Prepared], with_moments: bool) -> Stat
     total
 }
 
-fn block_stats(
-    blk: &[f64],
-    rows: usize,
-    d: usize,
-    comps: &[Prepared],
-    with_moments: bool,
-    simd: Simd,
-) -> Stats {
-    #[cfg(target_arch = "x86_64")]
-    {
-        match simd {
-            // SAFETY: the CPU has these features (checked by `Simd::detect`).
-            Simd::Avx512 => return unsafe { block_avx512(blk, rows, d, comps, with_moments) },
-            Simd::Avx2 => return unsafe { block_avx2(blk, rows, d, comps, with_moments) },
-            Simd::Baseline => {}
-        }
-    }
-    let _ = simd;
-    block_body(blk, rows, d, comps, with_moments)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
-unsafe fn block_avx512(
-    blk: &[f64],
-    rows: usize,
-    d: usize,
-    comps: &[Prepared],
-    with_moments: bool,
-) -> Stats {
-    block_body(blk, rows, d, comps, with_moments)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn block_avx2(
-    blk: &[f64],
-    rows: usize,
-    d: usize,
-    comps: &[Prepared],
-    with_moments: bool,
-) -> Stats {
-    block_body(blk, rows, d, comps, with_moments)
+crate::simd::simd_builds! {
+    fn block_stats(blk: &[f64], rows: usize, d: usize, comps: &[Prepared], with_moments: bool) -> Stats = block_body;
 }
 
 /// One block: log-densities, responsibilities and their sums.
