@@ -9,6 +9,7 @@
 mod control;
 mod intensity;
 mod model;
+pub mod panic;
 
 use std::path::{Path, PathBuf};
 

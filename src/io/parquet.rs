@@ -188,37 +188,9 @@ impl ParquetFile {
     }
 }
 
-std::thread_local! {
-    /// Set while [`caught`] runs on this thread: its panics are reported as errors, not printed.
-    static QUIET: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-/// Runs `f`, turning a panic into an error that names `path`.
-///
-/// The parquet and arrow readers assume well-formed files in places: a corrupt embedded Arrow
-/// schema (an integer of bit width 0, a type `NONE`) panics in arrow-ipc's `fb_to_schema`
-/// (found by the `parquet` fuzz target). Their panics are caught here, and kept off stderr by a
-/// panic hook that stays silent on this thread while `f` runs and defers to the previous hook
-/// everywhere else.
+/// Runs `f`, turning a panic into an error that names `path` (see
+/// [`crate::error::panic::catch_quietly`]).
 fn caught<T>(path: &Path, f: impl FnOnce() -> Result<T>) -> Result<T> {
-    static HOOK: std::sync::Once = std::sync::Once::new();
-    HOOK.call_once(|| {
-        let previous = std::panic::take_hook();
-        std::panic::set_hook(Box::new(move |info| {
-            if !QUIET.with(|q| q.get()) {
-                previous(info);
-            }
-        }));
-    });
-    let was = QUIET.with(|q| q.replace(true));
-    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
-    QUIET.with(|q| q.set(was));
-    r.unwrap_or_else(|p| {
-        let why = p
-            .downcast_ref::<String>()
-            .map(String::as_str)
-            .or_else(|| p.downcast_ref::<&str>().copied())
-            .unwrap_or("the reader failed");
-        Err(Error::input(path, format!("corrupt Parquet file: {why}")))
-    })
+    crate::error::panic::catch_quietly(f)
+        .unwrap_or_else(|why| Err(Error::input(path, format!("corrupt Parquet file: {why}"))))
 }

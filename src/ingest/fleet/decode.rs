@@ -424,9 +424,15 @@ fn descriptor_for(m: &MessageRef) -> std::result::Result<Option<MessageDescripto
         "json" => Ok(None),
         "protobuf" => match m.schema {
             Some(s) if s.encoding == "protobuf" => {
-                let pool = DescriptorPool::decode(s.data.as_slice()).map_err(|e| {
+                let bad = |e: String| {
                     format!("schema `{}` is not a valid FileDescriptorSet: {e}", s.name)
-                })?;
+                };
+                // prost-reflect panics on some corrupt sets (found by the `mcap` fuzz target).
+                let pool = crate::error::panic::catch_quietly(|| {
+                    DescriptorPool::decode(s.data.as_slice()).map_err(|e| e.to_string())
+                })
+                .map_err(|why| bad(format!("the descriptor decoder failed: {why}")))?
+                .map_err(bad)?;
                 pool.get_message_by_name(&s.name).map(Some).ok_or_else(|| {
                     format!("schema `{}` is not in its own FileDescriptorSet", s.name)
                 })
