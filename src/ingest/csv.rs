@@ -135,10 +135,14 @@ impl CsvTable {
         if let Some(cols) = project {
             opts = opts.with_columns(Some(cols.iter().map(|c| c.as_str().into()).collect()));
         }
-        let df = opts
-            .try_into_reader_with_file_path(Some(path.to_path_buf()))
-            .and_then(|r| r.finish())
-            .map_err(|e| Error::input(path, format!("cannot parse CSV: {}", polars_message(&e))))?;
+        // polars panics on some malformed numbers (found by the `pair_table` fuzz target).
+        let df = crate::error::panic::catch_quietly(|| {
+            opts.try_into_reader_with_file_path(Some(path.to_path_buf()))
+                .and_then(|r| r.finish())
+                .map_err(|e| polars_message(&e))
+        })
+        .unwrap_or_else(|why| Err(format!("the CSV reader failed: {why}")))
+        .map_err(|e| Error::input(path, format!("cannot parse CSV: {e}")))?;
         Ok(CsvTable {
             path: path.to_path_buf(),
             df,
