@@ -63,13 +63,18 @@ fn scratch(target: &str) -> PathBuf {
     static SWEPT: std::sync::Once = std::sync::Once::new();
     let base = scratch_base();
     SWEPT.call_once(|| sweep_ended(&base));
-    let dir = base.join(format!(
+    let dir = scratch_dir(target);
+    std::fs::create_dir_all(&dir).expect("scratch directory for fuzzing");
+    dir
+}
+
+/// The scratch directory of `target` in this process and thread (not created).
+fn scratch_dir(target: &str) -> PathBuf {
+    scratch_base().join(format!(
         "{SCRATCH_PREFIX}{}-{}-{target}",
         std::process::id(),
         thread_digits()
-    ));
-    std::fs::create_dir_all(&dir).expect("scratch directory for fuzzing");
-    dir
+    ))
 }
 
 /// Removes the scratch directories in `base` whose process is no longer running (Linux:
@@ -99,12 +104,7 @@ fn sweep_ended(base: &Path) {
 /// that runs the targets in-process and goes on, such as the corpus replay of `cargo test`.
 pub fn remove_scratch() {
     for t in TARGETS {
-        let dir = scratch_base().join(format!(
-            "{SCRATCH_PREFIX}{}-{}-{t}",
-            std::process::id(),
-            thread_digits()
-        ));
-        let _ = std::fs::remove_dir_all(dir);
+        let _ = std::fs::remove_dir_all(scratch_dir(t));
     }
 }
 
@@ -417,11 +417,7 @@ mod tests {
     #[test]
     fn remove_scratch_removes_this_threads_directories() {
         run("config", b"{}");
-        let dir = scratch_base().join(format!(
-            "{SCRATCH_PREFIX}{}-{}-config",
-            std::process::id(),
-            thread_digits()
-        ));
+        let dir = scratch_dir("config");
         assert!(dir.is_dir());
         remove_scratch();
         assert!(!dir.exists());

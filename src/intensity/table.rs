@@ -45,7 +45,7 @@ pub fn score_pair(
     let ends = window_ends(p, spec, dt, false);
     // Every column at its final length from the start: a scan keeps these columns of every
     // pair until it ends, and columns grown by pushing would hold up to twice their length
-    // (1.5x on average; 93 B per frame instead of 40 B in the 10 GB fleet scan).
+    // (1.5x on average: 75 B per frame held instead of 40 B, heaptrack on a fleet scan).
     let n = ends.len();
     let mut out = PairScores {
         pair_id: p.pair_id.clone(),
