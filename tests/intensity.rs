@@ -254,7 +254,7 @@ fn independent_leader_gives_zero_intensity() {
 /// The accuracy bound: the default estimator against max(0.002, 2 %) of the audit's reference
 /// (`intensity::audit`) on every 3rd frame of a model fitted to synthetic traffic
 /// (K = 4), whose nearly deterministic accelerations give narrow conditional components
-/// beside a broad one: the case of the narrow-component path (`docs/js-estimator.md`).
+/// beside a broad one, whose sources the tensor rules do not resolve (`docs/js-estimator.md`).
 /// About a minute in the dev profile (the audit's Monte Carlo).
 #[test]
 fn quadrature_accuracy_on_a_fitted_model() {

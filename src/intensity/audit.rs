@@ -65,7 +65,7 @@ pub struct JsAudit {
 /// else the bounded Monte Carlo form with `mc_samples` draws from m (standard deviation
 /// ≤ 0.35/√n nats: 3.5e-4 at 10⁶), seeded per frame. Two rules, because each can agree with
 /// the estimate on a wrong value where the estimate used the same kind of rule: the tensor
-/// rules where slabs cross (see `slab`), quasi-Monte Carlo on thin features
+/// rules where slabs cross (see `cases`), quasi-Monte Carlo on thin features
 /// that few of its points fall on; its scramble differs from the default's last level.
 pub fn audit_js(
     g: &Gmm,

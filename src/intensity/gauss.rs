@@ -86,52 +86,6 @@ pub fn normal_quantile(u: f64) -> f64 {
     0.5 * (lo + hi)
 }
 
-/// Gauss–Legendre nodes and weights on [−1, 1], n points, by Golub–Welsch (off-diagonal
-/// k/√(4k² − 1)); the weights sum to 2.
-pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
-    let j = DMatrix::from_fn(n, n, |r, c| {
-        if r + 1 == c || c + 1 == r {
-            let k = r.max(c) as f64;
-            k / (4.0 * k * k - 1.0).sqrt()
-        } else {
-            0.0
-        }
-    });
-    let e = SymmetricEigen::new(j);
-    let mut pts: Vec<(f64, f64)> = (0..n)
-        .map(|k| (e.eigenvalues[k], 2.0 * e.eigenvectors[(0, k)].powi(2)))
-        .collect();
-    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-    (
-        pts.iter().map(|p| p.0).collect(),
-        pts.iter().map(|p| p.1).collect(),
-    )
-}
-
-/// Lebedev's 14-point rule on the unit sphere (exact for polynomials of degree 5): the 6
-/// axis points (weight 1/15) and the 8 cube corners (3/40), weights summing to 1 (multiply by
-/// 4π for the sphere's area). Constants from Lebedev (1975), checked by the moments in the
-/// tests.
-pub fn lebedev14() -> Vec<([f64; 3], f64)> {
-    let mut v = Vec::with_capacity(14);
-    for i in 0..3 {
-        for s in [1.0, -1.0] {
-            let mut p = [0.0; 3];
-            p[i] = s;
-            v.push((p, 1.0 / 15.0));
-        }
-    }
-    let c = 1.0 / 3f64.sqrt();
-    for a in [c, -c] {
-        for b in [c, -c] {
-            for d in [c, -c] {
-                v.push(([a, b, d], 3.0 / 40.0));
-            }
-        }
-    }
-    v
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -152,34 +106,6 @@ mod tests {
         }
         let (x, w) = gauss_hermite(3);
         assert!((x[2] - 3f64.sqrt()).abs() < 1e-12 && (w[1] - 2.0 / 3.0).abs() < 1e-12);
-    }
-
-    #[test]
-    fn legendre_and_lebedev_moments() {
-        for n in 1..=10 {
-            let (x, w) = gauss_legendre(n);
-            // Exact up to degree 2n − 1: ∫ x^k dx over [−1, 1] = 2/(k + 1) for even k.
-            for k in (0..2 * n).step_by(2) {
-                let m: f64 = x.iter().zip(&w).map(|(x, w)| w * x.powi(k as i32)).sum();
-                assert!((m - 2.0 / (k as f64 + 1.0)).abs() < 1e-12, "{n} {k}");
-            }
-        }
-        let leb = lebedev14();
-        assert_eq!(leb.len(), 14);
-        // Sphere averages up to degree 5: E[x²] = 1/3, E[x⁴] = 1/5, E[x²y²] = 1/15; odd
-        // moments 0. Degree 6 is not exact (E[x⁶] = 1/7).
-        let avg = |f: &dyn Fn(&[f64; 3]) -> f64| -> f64 { leb.iter().map(|(p, w)| w * f(p)).sum() };
-        for (got, want) in [
-            (avg(&|_| 1.0), 1.0),
-            (avg(&|p| p[0] * p[0]), 1.0 / 3.0),
-            (avg(&|p| p[1].powi(4)), 0.2),
-            (avg(&|p| p[0] * p[0] * p[2] * p[2]), 1.0 / 15.0),
-            (avg(&|p| p[0] * p[1].powi(3)), 0.0),
-            (avg(&|p| p[0] * p[1] * p[2]), 0.0),
-        ] {
-            assert!((got - want).abs() < 1e-14, "{got} {want}");
-        }
-        assert!((avg(&|p| p[2].powi(6)) - 1.0 / 7.0).abs() > 1e-3);
     }
 
     #[test]

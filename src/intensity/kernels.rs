@@ -26,12 +26,6 @@ pub fn exp(x: f32) -> f32 {
     exp_in(x.clamp(-87.0, 0.0))
 }
 
-/// exp(x) for |x| ≤ 87 in f32 (inputs outside are clamped), with the accuracy of [`exp`].
-#[inline(always)]
-pub fn exp_wide(x: f32) -> f32 {
-    exp_in(x.clamp(-87.0, 87.0))
-}
-
 #[inline(always)]
 fn exp_in(x: f32) -> f32 {
     const LOG2E: f32 = std::f32::consts::LOG2_E;
@@ -82,21 +76,8 @@ pub fn ln1p(e: f32) -> f32 {
     if e < 1e-2 { series } else { direct }
 }
 
-/// out[j] = log Σ_{e in from..to} exp(terms[e][j]) for every node j (−∞ when all are −∞),
-/// `terms` holding rows of `nq` nodes.
-#[inline(always)]
-pub fn lse_rows(
-    terms: &[f32],
-    nq: usize,
-    from: usize,
-    to: usize,
-    out: &mut [f32],
-    sum: &mut [f32],
-) {
-    lse_of(terms, nq, from..to, out, sum)
-}
-
-/// [`lse_rows`] over the rows `rows` (any order-stable list of row indices).
+/// out[j] = log Σ_{e in rows} exp(terms[e][j]) for every node j (−∞ when all are −∞),
+/// `terms` holding rows of `nq` nodes, `rows` any order-stable list of row indices.
 #[inline(always)]
 pub fn lse_of(
     terms: &[f32],
@@ -189,109 +170,6 @@ fn lane_sums(a: &[f32], b: &[f32]) -> (f64, f64) {
     (fold(sa), fold(sb))
 }
 
-/// The sums of a narrow component's ball (`intensity::narrow`), in one pass over
-/// the nodes: with the terms t_e = log w_e N_e at the ball's nodes (rows of `nq`, targets
-/// 0..k of f and k..2k of g), the full mixtures f, g, the reduced ones f̄, ḡ (rows not marked
-/// `narrow`) and the share s = Σ_group N_n / Σ_narrow N_n of this ball (the rows marked in
-/// `group`: its narrow component and any it was merged with), returns
-/// Σ_j W_j (f̄ + ḡ) (H(d) − H(d̄)) and Σ_j W_j [f̄ (ho_f(d) − ho_f(d̄)) + ḡ (ho_g(d) − ho_g(d̄))],
-/// d = log f/g, d̄ = log f̄/ḡ, ho_f = log f/m, ho_g = log g/m, W_j = exp(lqw_j + ljac) · s_j
-/// (the ball's rule and Jacobian). All sums share one reference max M_j per node, so every
-/// row costs one exp: a row more than 87 nats below M_j counts as ~1e-38 of it (`exp`'s
-/// floor), a side without rows as ~1e-38, which moves no sum by a visible amount because
-/// such nodes carry weights of that order too. `buf` holds 8·nq scratch values.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-pub fn ball_sums(
-    terms: &[f32],
-    nq: usize,
-    k: usize,
-    narrow: &[bool],
-    group: &[bool],
-    lqw: &[f32],
-    ljac: f32,
-    buf: &mut [f32],
-) -> (f64, f64) {
-    /// Floor of the node sums before their log or a division: an empty sum counts as ~1e-37
-    /// of the node's reference, not 0 (whose log is −∞).
-    const TINY: f32 = 1e-37;
-    let (mx, rest) = buf[..8 * nq].split_at_mut(nq);
-    let (sf, rest) = rest.split_at_mut(nq);
-    let (sg, rest) = rest.split_at_mut(nq);
-    let (sfb, rest) = rest.split_at_mut(nq);
-    let (sgb, rest) = rest.split_at_mut(nq);
-    let (sr, rest) = rest.split_at_mut(nq);
-    let (xq, tmp) = rest.split_at_mut(nq);
-    mx.fill(f32::NEG_INFINITY);
-    for e in 0..2 * k {
-        let row = &terms[e * nq..(e + 1) * nq];
-        for (m, t) in mx.iter_mut().zip(row) {
-            *m = m.max(*t);
-        }
-    }
-    for v in [&mut *sf, &mut *sg, &mut *sfb, &mut *sgb, &mut *sr] {
-        v.fill(0.0);
-    }
-    xq.fill(0.0);
-    for e in 0..2 * k {
-        let row = &terms[e * nq..(e + 1) * nq];
-        // This row's exp once.
-        for ((x, t), m) in tmp.iter_mut().zip(row).zip(mx.iter()) {
-            *x = exp(t - m);
-        }
-        let x = &*tmp;
-        if group[e] {
-            for (s, v) in xq.iter_mut().zip(x) {
-                *s += v;
-            }
-        }
-        let full = if e < k { &mut *sf } else { &mut *sg };
-        for (s, v) in full.iter_mut().zip(x) {
-            *s += v;
-        }
-        let part = if narrow[e] {
-            &mut *sr
-        } else if e < k {
-            &mut *sfb
-        } else {
-            &mut *sgb
-        };
-        for (s, v) in part.iter_mut().zip(x) {
-            *s += v;
-        }
-    }
-    let entropy = |d: f32| -> (f32, f32, f32) {
-        let (h, sp) = entropy_softplus(d);
-        // log(f/m) = ln 2 − softplus(−d), log(g/m) = ln 2 − softplus(d)
-        let ln2 = std::f32::consts::LN_2;
-        (h, ln2 - ((-d).max(0.0) + sp), ln2 - (d.max(0.0) + sp))
-    };
-    // One flat pass per node (which vectorises; blocks of L lanes here did not), the values
-    // left in mx and sf, then `lane_sums`. Equal lengths
-    // spelled out, so that no bounds check stops the vectoriser.
-    let lqw = &lqw[..nq];
-    let (sf, sg, sfb, sgb, sr, xq) = (
-        &mut sf[..nq],
-        &sg[..nq],
-        &sfb[..nq],
-        &sgb[..nq],
-        &sr[..nq],
-        &xq[..nq],
-    );
-    let mx = &mut mx[..nq];
-    for j in 0..nq {
-        let d = ln(sf[j].max(TINY)) - ln(sg[j].max(TINY));
-        let db = ln(sfb[j].max(TINY)) - ln(sgb[j].max(TINY));
-        let (h, hof, hog) = entropy(d);
-        let (hb, hofb, hogb) = entropy(db);
-        let w = exp_wide(lqw[j] + ljac + mx[j]) * (xq[j] / sr[j].max(TINY));
-        let (wf, wg) = (w * sfb[j], w * sgb[j]);
-        mx[j] = (wf + wg) * (h - hb);
-        sf[j] = wf * (hof - hofb) + wg * (hog - hogb);
-    }
-    lane_sums(mx, sf)
-}
-
 /// Rounds a node count up to a whole number of lanes.
 pub fn padded(nq: usize) -> usize {
     nq.div_ceil(L) * L
@@ -311,13 +189,6 @@ mod tests {
         }
         assert!(worst < 3e-7, "{worst}");
         assert_eq!(exp(0.0), 1.0);
-        let mut worst = 0.0f64;
-        for i in 0..=400_000 {
-            let x = -87.0 + (i as f32) * 174.0 / 400_000.0;
-            let (a, b) = (exp_wide(x) as f64, (x as f64).exp());
-            worst = worst.max(((a - b) / b).abs());
-        }
-        assert!(worst < 3e-7, "exp_wide: {worst}");
         assert!(exp(f32::NEG_INFINITY) < 1e-37 && exp(f32::NEG_INFINITY) > 0.0);
     }
 
@@ -374,49 +245,13 @@ mod tests {
     }
 
     #[test]
-    fn ball_sums_match_f64() {
-        // k = 2 per side: f rows 0, 1; g rows 2, 3; rows 1 and 2 narrow, the ball's group row 1.
-        let (n, k) = (32, 2);
-        let narrow = [false, true, true, false];
-        let terms: Vec<f32> = (0..4 * n)
-            .map(|i| {
-                let (e, j) = (i / n, (i % n) as f32);
-                [
-                    -2.0 + 0.1 * j,
-                    3.0 - 0.4 * j,
-                    1.0 - 0.2 * j,
-                    -1.0 + 0.05 * j,
-                ][e]
-            })
-            .collect();
-        let lqw: Vec<f32> = (0..n).map(|i| -1.0 - 0.1 * i as f32).collect();
-        let mut buf = vec![0.0; 8 * n];
-        let group = [false, true, false, false];
-        let (h, o) = ball_sums(&terms, n, k, &narrow, &group, &lqw, -3.0, &mut buf);
-        let (mut rh, mut ro) = (0.0, 0.0);
-        for j in 0..n {
-            let t = |e: usize| (terms[e * n + j] as f64).exp();
-            let (f, g, fb, gb) = (t(0) + t(1), t(2) + t(3), t(0), t(3));
-            let ent = |p: f64| -(p * p.ln() + (1.0 - p) * (1.0 - p).ln());
-            let w = (lqw[j] as f64 - 3.0).exp() * t(1) / (t(1) + t(2));
-            let hof = |f: f64, g: f64| (2.0 * f / (f + g)).ln();
-            rh += w * (fb + gb) * (ent(f / (f + g)) - ent(fb / (fb + gb)));
-            ro += w * (fb * (hof(f, g) - hof(fb, gb)) + gb * (hof(g, f) - hof(gb, fb)));
-        }
-        assert!(
-            (h - rh).abs() < 1e-5 * rh.abs().max(1.0) && (o - ro).abs() < 1e-5 * ro.abs().max(1.0),
-            "{h} {rh} {o} {ro}"
-        );
-    }
-
-    #[test]
-    fn lse_rows_matches_f64() {
+    fn lse_of_matches_f64() {
         let nq = 16;
         let terms: Vec<f32> = (0..3 * nq)
             .map(|i| -0.5 * ((i * 37) % 23) as f32 - if i < nq { 200.0 } else { 0.0 })
             .collect();
         let (mut out, mut sum) = (vec![0.0; nq], vec![0.0; nq]);
-        lse_rows(&terms, nq, 0, 3, &mut out, &mut sum);
+        lse_of(&terms, nq, 0..3, &mut out, &mut sum);
         for j in 0..nq {
             let r = (0..3)
                 .map(|e| (terms[e * nq + j] as f64).exp())

@@ -3,10 +3,9 @@
 //! of a frame to the estimator asked for.
 
 use super::refine::Refinement;
-use super::rules::Quad;
 use super::scorer::{FrameScore, JsMethod, Scratch, Which};
 use super::simd::Simd;
-use super::{LN_2PI, narrow, slab, w2};
+use super::{LN_2PI, w2};
 use crate::error::IntensityError;
 
 /// Divergences between two mixtures f (weights w_f, means m_f) and g whose component
@@ -27,14 +26,12 @@ pub struct MixtureScorer {
     pub(super) bures: Vec<f64>,
     /// Which build of the quadrature's loops runs (the widest the CPU has).
     pub(super) simd: Simd,
-    /// The ball rule around a narrow component (adaptive quadrature, 3-D future; see
-    /// `narrow`).
-    pub(super) ball: Option<Quad>,
-    /// Pairs (p, q) of components whose covariances are alike (`narrow::MERGE_SD`), 2K×2K:
-    /// q's ball may be merged into p's.
-    pub(super) alike: Vec<bool>,
-    /// Pairs (c, e), 2K×2K, where e is thinner than c in some direction (`slab::SLAB_RATIO`).
-    pub(super) thin: Vec<bool>,
+    /// The smallest variance of every target e in every source c's whitened frame, 2K×2K
+    /// (`rqmc`).
+    pub(super) finest: Vec<f64>,
+    /// σ_max(P_e L_c) for every source c and target e, 2K×2K: how far c's nodes reach in e's
+    /// whitened frame per unit of their radius (the reciprocal square root of `finest`).
+    pub(super) stretch: Vec<f64>,
 }
 
 impl MixtureScorer {
@@ -63,9 +60,8 @@ impl MixtureScorer {
             refinement: Refinement::default(),
             bures: Vec::new(),
             simd: Simd::detect(),
-            ball: None,
-            alike: Vec::new(),
-            thin: Vec::new(),
+            finest: Vec::new(),
+            stretch: Vec::new(),
         };
         let covs: Vec<nalgebra::DMatrix<f64>> = cov_f
             .iter()
@@ -74,14 +70,9 @@ impl MixtureScorer {
             .collect();
         s.factor(&covs)?;
         s.bures = w2::bures_terms(&covs, k);
+        s.finest = s.finest_variances();
+        s.stretch = s.finest.iter().map(|v| 1.0 / v.sqrt()).collect();
         s.refinement = Refinement::new(&s, js)?;
-        // The special paths of the default estimator (a 3-sample future, as in the study).
-        if let JsMethod::Quadrature { adaptive: true, .. } = js
-            && dy == 3
-        {
-            s.ball = Some(s.layout_ball());
-            (s.alike, s.thin) = s.compare_covariances();
-        }
         Ok(s)
     }
 
@@ -152,29 +143,6 @@ impl MixtureScorer {
     pub(super) fn matrix(&self, blocks: &[f64], c: usize) -> nalgebra::DMatrix<f64> {
         let n = self.dy * self.dy;
         nalgebra::DMatrix::from_row_slice(self.dy, self.dy, &blocks[c * n..(c + 1) * n])
-    }
-
-    /// How the components' covariances compare, from the standard deviations of q in p's
-    /// principal frame (the generalised eigenvalues of Σ_q against Σ_p), 2K×2K each: *alike*,
-    /// every one within a factor `narrow::MERGE_SD` of p's; *thin*, some one under
-    /// `slab::SLAB_RATIO` of p's.
-    fn compare_covariances(&self) -> (Vec<bool>, Vec<bool>) {
-        let n2 = 2 * self.k;
-        let mut v = vec![false; n2 * n2];
-        let mut thin = vec![false; n2 * n2];
-        for p in 0..n2 {
-            let pp = self.matrix(&self.p_inv, p);
-            for q in 0..n2 {
-                let lq = self.matrix(&self.l_y, q);
-                let a = &pp * &lq; // P_p L_q: Σ_q in p's whitened frame is a aᵀ
-                let e = nalgebra::SymmetricEigen::new(&a * a.transpose());
-                let lim = narrow::MERGE_SD * narrow::MERGE_SD;
-                v[p * n2 + q] = e.eigenvalues.iter().all(|&l| l <= lim && l * lim >= 1.0);
-                let r2 = slab::SLAB_RATIO * slab::SLAB_RATIO;
-                thin[p * n2 + q] = e.eigenvalues.iter().any(|&l| l < r2);
-            }
-        }
-        (v, thin)
     }
 
     /// Squared Mahalanobis distance of component q's mean from component s's, under s's

@@ -5,36 +5,37 @@
 //! two. Everything that does not depend on the frame (conditional covariances, regression matrices,
 //! quadrature points, Bures terms) is computed once per model in [`Scorer::new`].
 //!
-//! One file per job (the JS estimator's idea, levels and special paths, with the cases that
-//! need them: `docs/js-estimator.md`):
+//! One file per job (the JS estimator's idea, its levels, and the cases that need them:
+//! `docs/js-estimator.md`; the cases as tests: `cases`):
 //! - `conditional`: the joint mixture conditioned on a frame ([`Conditional`]);
 //! - `scorer`: the front ([`Scorer`], [`JsMethod`], [`Which`], [`FrameScore`], [`Scratch`]);
 //! - `mixture`: [`MixtureScorer`], the precomputation per pair of component covariances and
 //!   the dispatch to the estimators;
-//! - `refine`: the refinement policy of the default JS estimator, its levels (`LEVELS`) and
-//!   the decision which level a frame goes to next;
+//! - `refine`: the refinement policy of the default JS estimator: its levels and the decision
+//!   which level a frame goes to next;
 //! - `rules`: the quadrature rules (tensor Gauss–Hermite, scrambled Sobol) laid out per pair
 //!   of components; `quadrature`: one level's integral over every source component;
-//! - the special paths: `narrow` (narrow components split out and integrated over balls),
-//!   `slab` (crossing slabs sent to the quasi-Monte Carlo level);
+//! - `rqmc`: the randomised level, for the sources whose integrand the tensor rules do not
+//!   resolve, with an error estimate of its own;
 //! - `mc` (Monte Carlo), `w2` (the mixture Wasserstein distance), `simd` (the builds of the
 //!   node loops), `kernels` (the node loops themselves);
 //! - [`audit`], [`gauss`], [`ot`], [`table`], [`IntensityError`] (in [`crate::error`]).
 
 pub mod audit;
+#[cfg(test)]
+mod cases;
 mod conditional;
 pub mod gauss;
 mod kernels;
 mod mc;
 mod mixture;
-mod narrow;
 pub mod ot;
 mod quadrature;
 mod refine;
+mod rqmc;
 mod rules;
 mod scorer;
 mod simd;
-mod slab;
 pub mod table;
 #[cfg(test)]
 mod testing;

@@ -16,23 +16,22 @@ use super::scorer::Scratch;
 /// (4e-5 nats over 12 sources, 2 % of the accuracy bound).
 pub(super) const SKIP_SOURCE: f64 = 2e-5;
 
+/// A target e is left out of a source c's node sums where w_e·N_e is below e^-PRUNE of
+/// w_c·N_c at every node of c, by a bound from the distance of the means and the nodes'
+/// radius: then π = f / (f + g) moves by less than e^-30 at every node, and H by less than
+/// 30·e^-30 (f32 sums cannot tell such a term from 0). One target of each mixture is always
+/// kept, so that neither density is left empty.
+const PRUNE: f64 = 30.0;
+
 impl MixtureScorer {
-    /// Resets the per-frame state of the levels: the targets' log weight + log normaliser,
-    /// the narrow components (`narrow`) and the sources' sums.
+    /// Resets the per-frame state of the levels: the targets' log weight + log normaliser and
+    /// the sources' sums.
     pub(super) fn prepare_frame(&self, sc: &mut Scratch) {
         let n2 = 2 * self.k;
         // log w_e + log-normaliser of every target, once per frame (not once per source).
         sc.head.clear();
         sc.head
             .extend((0..n2).map(|e| sc.w[e].ln() + self.lognorm[e]));
-        // Narrow components taken out of the other sources' integrands, and their balls'
-        // correction, once per frame for all levels.
-        sc.narrow.clear();
-        sc.narrow.resize(n2, false);
-        if self.ball.is_some() {
-            self.find_narrow(sc);
-        }
-        sc.ball_sums = None;
         sc.refine.clear();
         sc.src.clear();
         sc.src.resize(n2, (0.0, 0.0));
@@ -40,19 +39,13 @@ impl MixtureScorer {
 
     /// The body of `js_quadrature` (compiled once per build, `simd`): the sum over sources,
     /// each from its integral at this level, or its value of the level before where the level
-    /// does not refine it (`sc.refine`), or the light-source value (`SKIP_SOURCE`); then the
-    /// narrow components' correction (`narrow`).
+    /// does not refine it (`sc.refine`), or the light-source value (`SKIP_SOURCE`).
     #[inline(always)]
     pub(super) fn js_quadrature_body(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
         let n2 = 2 * self.k;
-        sc.terms.resize(
-            n2 * quad.nq.max(self.ball.as_ref().map_or(0, |b| b.nq)),
-            0.0,
-        );
+        sc.terms.resize(n2 * quad.nq, 0.0);
         let mut total = 0.0;
         let mut total_ho = 0.0;
-        let narrow = std::mem::take(&mut sc.narrow);
-        let any_narrow = narrow.contains(&true);
         for c in 0..n2 {
             let wc = sc.w[c];
             let (v, v_ho) = if !sc.refine.is_empty() && !sc.refine[c] {
@@ -65,7 +58,7 @@ impl MixtureScorer {
                     let v = 0.5 * wc * 0.5 * std::f64::consts::LN_2;
                     (v, v)
                 } else {
-                    self.source_sums(quad, c, &narrow, any_narrow, sc)
+                    self.source_sums(quad, c, sc)
                 };
                 sc.src[c] = s;
                 s
@@ -73,12 +66,6 @@ impl MixtureScorer {
             total += v;
             total_ho += v_ho;
         }
-        if any_narrow && let Some(ball) = &self.ball {
-            let (h, o) = self.narrow_correction(ball, &narrow, sc);
-            total += h;
-            total_ho += o;
-        }
-        sc.narrow = narrow;
         (
             (std::f64::consts::LN_2 - total).clamp(0.0, std::f64::consts::LN_2),
             total_ho,
@@ -86,35 +73,21 @@ impl MixtureScorer {
     }
 
     /// Source c's weighted shares ½·w_c·E_c[H] and ½·w_c·E_c[log own/m] at the nodes of
-    /// `quad`. Where some components are narrow (`narrow`), the other sources see the mixtures
-    /// without them (H̄); the narrow ones see the whole mixtures.
+    /// `quad` (`sc.terms` holds 2K × its nodes).
     #[inline(always)]
-    fn source_sums(
-        &self,
-        quad: &Quad,
-        c: usize,
-        narrow: &[bool],
-        any_narrow: bool,
-        sc: &mut Scratch,
-    ) -> (f64, f64) {
+    pub(super) fn source_sums(&self, quad: &Quad, c: usize, sc: &mut Scratch) -> (f64, f64) {
         let (k, nq, n2) = (self.k, quad.nq, 2 * self.k);
         let wc = sc.w[c];
-        let masked = any_narrow && !narrow[c];
-        self.fill_terms(quad, c, if masked { narrow } else { &[] }, sc);
+        self.fill_terms(quad, c, sc);
         // log f and log g at every node, column-wise so that the loops vectorise.
         sc.lf.resize(nq, 0.0);
         sc.lg.resize(nq, 0.0);
         sc.acc.resize(nq, 0.0);
         sc.acc2.resize(nq, 0.0);
-        if masked {
-            // Only the rows left in (the narrow ones are −∞ here).
-            let kept = |r: std::ops::Range<usize>| r.filter(|&e| !narrow[e]);
-            kernels::lse_of(&sc.terms, nq, kept(0..k), &mut sc.lf, &mut sc.acc);
-            kernels::lse_of(&sc.terms, nq, kept(k..n2), &mut sc.lg, &mut sc.acc);
-        } else {
-            kernels::lse_rows(&sc.terms, nq, 0, k, &mut sc.lf, &mut sc.acc);
-            kernels::lse_rows(&sc.terms, nq, k, n2, &mut sc.lg, &mut sc.acc);
-        }
+        let kept = &sc.kept;
+        let rows = |r: std::ops::Range<usize>| r.filter(|&e| kept[e]);
+        kernels::lse_of(&sc.terms, nq, rows(0..k), &mut sc.lf, &mut sc.acc);
+        kernels::lse_of(&sc.terms, nq, rows(k..n2), &mut sc.lg, &mut sc.acc);
         let (mut acc, mut acc_ho) = kernels::node_sums(
             &sc.lf[..nq],
             &sc.lg[..nq],
@@ -131,28 +104,53 @@ impl MixtureScorer {
     }
 
     /// terms[e][j] = log w_e + log N_e(y_cj) at the nodes y_cj = m_c + L_c z_j of source c
-    /// under `quad`, for every target e (−∞ for the targets marked in `skip`, if given).
+    /// under `quad`, for every target e kept (`sc.kept`, PRUNE).
     #[inline(always)]
-    pub(super) fn fill_terms(&self, quad: &Quad, c: usize, skip: &[bool], sc: &mut Scratch) {
-        let (dy, nq, n2) = (self.dy, quad.nq, 2 * self.k);
-        let mut b = [0.0f32; 4];
+    fn fill_terms(&self, quad: &Quad, c: usize, sc: &mut Scratch) {
+        let (dy, nq, n2, k) = (self.dy, quad.nq, 2 * self.k, self.k);
+        sc.kept.clear();
+        sc.kept.resize(n2, false);
+        sc.offsets.clear();
+        sc.offsets.resize(n2, ([0.0; 4], 0.0));
+        // Whitened offsets of c's mean from every target's, and which targets reach c's nodes.
+        let floor = sc.head[c] - 0.5 * quad.radius * quad.radius - PRUNE;
+        let mut best = [(f64::NEG_INFINITY, usize::MAX); 2];
         for e in 0..n2 {
-            let we = sc.w[e];
-            let row = &mut sc.terms[e * nq..(e + 1) * nq];
-            if we <= 0.0 || skip.get(e) == Some(&true) {
-                row.iter_mut().for_each(|t| *t = f32::NEG_INFINITY);
+            if sc.w[e] <= 0.0 {
                 continue;
             }
             let p = &self.p_inv[e * dy * dy..(e + 1) * dy * dy];
-            let mut bb = 0.0;
+            let mut s2 = 0.0;
             for t in 0..dy {
                 let mut s = 0.0;
                 for q in 0..dy {
                     s += p[t * dy + q] * (sc.m[c * dy + q] - sc.m[e * dy + q]);
                 }
-                b[t] = s as f32;
-                bb += s * s;
+                sc.offsets[e].0[t] = s as f32;
+                s2 += s * s;
             }
+            sc.offsets[e].1 = s2;
+            // Largest log w_e N_e at a node of c: the node nearest e's mean lies at least
+            // |b| − radius·σ_max(P_e L_c) from it in e's whitened frame.
+            let reach = (s2.sqrt() - quad.radius * self.stretch[c * n2 + e]).max(0.0);
+            let top = sc.head[e] - 0.5 * reach * reach;
+            sc.kept[e] = e == c || top >= floor;
+            let side = usize::from(e >= k);
+            if top > best[side].0 {
+                best[side] = (top, e);
+            }
+        }
+        for (_, e) in best {
+            if e != usize::MAX {
+                sc.kept[e] = true;
+            }
+        }
+        for e in 0..n2 {
+            let row = &mut sc.terms[e * nq..(e + 1) * nq];
+            if !sc.kept[e] {
+                continue;
+            }
+            let (b, bb) = sc.offsets[e];
             let base = (c * n2 + e) * dy * nq;
             let cz2 = &quad.cz2[(c * n2 + e) * nq..(c * n2 + e + 1) * nq];
             let off = (sc.head[e] - 0.5 * bb) as f32;

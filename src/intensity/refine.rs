@@ -1,55 +1,29 @@
-//! The refinement policy of the default JS estimator: its levels ([`LEVELS`]) and, per frame,
-//! the decision which level comes next and when to stop. Everything the policy decides is in
-//! this file (what the levels compute is in `quadrature`), so that another mechanism can
-//! replace it here. The levels, the special paths and the cases that need them:
+//! The refinement policy of the default JS estimator: its levels and, per frame, the decision
+//! which level comes next and when to stop. Everything the policy decides is in this file
+//! (what the levels compute is in `quadrature` and `rqmc`), so that another mechanism can
+//! replace it here. The levels, why they keep the bound, and the cases that need them:
 //! `docs/js-estimator.md`.
 
 use super::audit::js_bound;
 use super::mixture::MixtureScorer;
+use super::rqmc::Rqmc;
 use super::rules::{MAX_FUTURE, MAX_NODES, MAX_POINTS, Quad, Rule};
 use super::scorer::{JsMethod, Scratch};
 use crate::error::IntensityError;
-
-/// A level of the refinement.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(super) enum Level {
-    /// Tensor Gauss–Hermite with the method's nodes per dimension (4 by default, 64 nodes per
-    /// component in 3-D): where every frame starts, and where most stop.
-    GaussHermite,
-    /// Tensor Gauss–Hermite with `FINER_STEP` more nodes per dimension (6 by default).
-    FinerGaussHermite,
-    /// `QMC_POINTS` scrambled Sobol points for the sources of weight ≥ `REFINE_WEIGHT`.
-    QuasiMonteCarlo,
-}
-
-/// The levels of the adaptive estimator, coarsest first (without `adaptive`, only the first).
-pub(super) const LEVELS: [Level; 3] = [
-    Level::GaussHermite,
-    Level::FinerGaussHermite,
-    Level::QuasiMonteCarlo,
-];
 
 /// Nodes per dimension that the finer tensor level adds. Even, so that an even start (the
 /// default 4) stays even: an odd rule puts a heavy node on each component's mean, which
 /// lands on or misses the narrow features in a broad component's integrand.
 const FINER_STEP: usize = 2;
 
-/// Points of the quasi-Monte Carlo level, the last one: enough to put every heavy source's
-/// weighted integral within 6e-4 nats of Monte Carlo where tensor rules settle on wrong values.
-const QMC_POINTS: usize = 2048;
-
-/// The Owen scramble of the quasi-Monte Carlo level's Sobol points (any fixed value: the
-/// nodes are part of the model's layout, the same on every run).
-const QMC_SEED: u32 = 0x5eed;
-
-/// Sources lighter than this keep their values of the level before at the quasi-Monte Carlo
-/// level: each moves the result by at most ½·w times its error there, and the large rule costs
-/// a fraction of what it would over every source.
-const REFINE_WEIGHT: f64 = 1e-3;
-
 /// The forms (bounded and Hershey–Olsen), or two successive levels, agree when they are
 /// within this fraction of the accuracy bound `audit::js_bound` of each other.
 const TOLERANCE: f64 = 0.25;
+
+/// The share of the accuracy bound left to the randomised level's error estimate (`rqmc`):
+/// with the forms' tolerance (a quarter) and the light sources it keeps (an eighth) the
+/// estimate stays within the bound.
+const RANDOMISED_SHARE: f64 = 0.5;
 
 /// Two successive levels that agree end the refinement only if the forms at the finer one
 /// are within this many tolerances of each other.
@@ -59,33 +33,16 @@ const CONVERGED_FORMS: f64 = 4.0;
 /// where both forms can miss alike) the first level is always checked against the next.
 const HIGH_JS: f64 = std::f64::consts::LN_2 / 2.0;
 
-impl Level {
-    /// This level's rule for a method that starts at `nodes` per dimension; `None` where it
-    /// would repeat the level before (a start at `MAX_NODES` has no finer tensor rule).
-    fn rule(self, nodes: usize) -> Option<Rule> {
-        match self {
-            Level::GaussHermite => Some(Rule::GaussHermite { nodes }),
-            Level::FinerGaussHermite => {
-                let finer = (nodes + FINER_STEP).min(MAX_NODES);
-                (finer != nodes).then_some(Rule::GaussHermite { nodes: finer })
-            }
-            Level::QuasiMonteCarlo => Some(Rule::Sobol {
-                points: QMC_POINTS,
-                seed: QMC_SEED,
-            }),
-        }
-    }
-}
-
-/// One scorer's levels, laid out, and the state its decisions depend on.
+/// One scorer's levels, laid out.
 #[derive(Debug, Clone, Default)]
 pub(super) struct Refinement {
-    /// The levels laid out, coarsest first (one rule for the methods that do not refine).
-    levels: Vec<(Level, Quad)>,
-    /// Whether the finer tensor level was laid out. Without it (one rule, or a start at
-    /// `MAX_NODES`) the quasi-Monte Carlo level integrates every source and crossing slabs
-    /// are not looked for.
-    has_finer: bool,
+    /// The tensor levels laid out, coarsest first: the method's nodes and, when adaptive and
+    /// below `MAX_NODES`, `FINER_STEP` more (or the one Sobol rule of the quasi-Monte Carlo
+    /// method).
+    levels: Vec<Quad>,
+    /// The randomised level (adaptive only): for the sources the tensor rules do not
+    /// resolve, after the first level, and for every source left unsettled after the last.
+    rqmc: Option<Rqmc>,
 }
 
 impl Refinement {
@@ -96,51 +53,36 @@ impl Refinement {
         match js {
             JsMethod::Quadrature { nodes, adaptive } => {
                 check("quadrature", "nodes", nodes, MAX_NODES, mix.dy)?;
-                let levels = if adaptive { &LEVELS[..] } else { &LEVELS[..1] };
-                for &level in levels {
-                    if let Some(rule) = level.rule(nodes) {
-                        r.levels.push((level, mix.lay_out(rule)));
-                        r.has_finer |= level == Level::FinerGaussHermite;
+                r.levels.push(mix.lay_out(Rule::GaussHermite { nodes }));
+                if adaptive {
+                    let finer = (nodes + FINER_STEP).min(MAX_NODES);
+                    if finer != nodes {
+                        r.levels
+                            .push(mix.lay_out(Rule::GaussHermite { nodes: finer }));
                     }
+                    r.rqmc = Some(mix.layout_rqmc());
                 }
             }
             JsMethod::QuasiMonteCarlo { points, seed } => {
                 check("quasi-Monte Carlo", "points", points, MAX_POINTS, mix.dy)?;
-                let q = mix.lay_out(Rule::Sobol { points, seed });
-                r.levels.push((Level::QuasiMonteCarlo, q));
+                r.levels.push(mix.lay_out(Rule::Sobol { points, seed }));
             }
             JsMethod::MonteCarlo { .. } | JsMethod::MonteCarloEntropy { .. } => {}
         }
         Ok(r)
     }
+}
 
-    /// Whether a frame skips `level`: the finer tensor level where slabs cross (`slab`),
-    /// which tensor rules do not resolve.
-    fn skips(&self, level: Level, slab: bool) -> bool {
-        slab && level == Level::FinerGaussHermite
+/// Whether a frame stops at tensor level `level` with the bounded estimate `bounded`, the
+/// Hershey–Olsen one `ho` and the bounded estimate `prev` of the level before (NaN at the
+/// first): the forms agree, or the levels do and the forms nearly.
+fn settled(level: usize, bounded: f64, ho: f64, prev: f64) -> bool {
+    let tol = TOLERANCE * js_bound(bounded);
+    let forms = (bounded - ho).abs();
+    if level == 0 && bounded > HIGH_JS {
+        return false;
     }
-
-    /// Whether `level` integrates only the sources of weight ≥ REFINE_WEIGHT (the others
-    /// keep their values of the level before).
-    fn heavy_sources_only(&self, level: Level) -> bool {
-        self.has_finer && level == Level::QuasiMonteCarlo
-    }
-
-    /// Whether the frame stops at `level` with the bounded estimate `bounded`, the
-    /// Hershey–Olsen one `ho` and the bounded estimate `prev` of the level before (NaN at the
-    /// first).
-    fn settled(&self, level: Level, slab: bool, bounded: f64, ho: f64, prev: f64) -> bool {
-        let tol = TOLERANCE * js_bound(bounded);
-        let forms_agree = (bounded - ho).abs() <= tol;
-        let converged = (bounded - prev).abs() <= tol;
-        if (level == Level::GaussHermite && bounded > HIGH_JS)
-            || (slab && level != Level::QuasiMonteCarlo)
-        {
-            false
-        } else {
-            forms_agree || (converged && (bounded - ho).abs() <= CONVERGED_FORMS * tol)
-        }
-    }
+    forms <= tol || ((bounded - prev).abs() <= tol && forms <= CONVERGED_FORMS * tol)
 }
 
 /// Checks a `rule` of `count` nodes or points (`unit`): an error unless 1..=max and a future
@@ -166,33 +108,64 @@ fn check(
 }
 
 impl MixtureScorer {
-    /// JS of the frame in `sc` by the quadrature levels: each frame starts at the first and
-    /// goes on until the policy settles (see [`Refinement`]).
+    /// JS of the frame in `sc` by the levels: the first tensor level over every source; the
+    /// randomised level over the sources it does not resolve (`rqmc`); the finer tensor level
+    /// over the others where the forms disagree; the randomised level over those still
+    /// unsettled. A source the randomised level has integrated keeps that value.
     pub(super) fn js_refined(&self, sc: &mut Scratch) -> f64 {
         let n2 = 2 * self.k;
         let policy = &self.refinement;
         self.prepare_frame(sc);
-        // Crossing slabs: no tensor level is trusted, the frame goes from the first level
-        // (which the light sources keep) straight to the quasi-Monte Carlo one.
-        let slab = policy.has_finer && self.ball.is_some() && self.crossing_slabs(sc);
-        let mut js = 0.0;
+        sc.randomised.clear();
+        sc.randomised.resize(n2, false);
+        let mut js = f64::NAN;
         let mut prev = f64::NAN;
-        for (i, (level, quad)) in policy.levels.iter().enumerate() {
-            if policy.skips(*level, slab) {
-                continue;
+        for (i, quad) in policy.levels.iter().enumerate() {
+            // Every source the randomised level has not integrated.
+            sc.refine.clear();
+            sc.refine.extend(sc.randomised.iter().map(|r| !r));
+            let (mut bounded, mut ho) = self.js_quadrature(quad, sc);
+            if i == 0
+                && let Some(rq) = &policy.rqmc
+                && self.randomise(rq, bounded, true, sc)
+            {
+                (bounded, ho) = self.js_totals(quad, sc);
             }
-            if policy.heavy_sources_only(*level) {
-                sc.refine.clear();
-                sc.refine.extend((0..n2).map(|c| sc.w[c] >= REFINE_WEIGHT));
-            }
-            let (bounded, ho) = self.js_quadrature(quad, sc);
             js = bounded;
-            let settled = policy.settled(*level, slab, bounded, ho, prev);
-            prev = bounded;
-            if settled || i + 1 == policy.levels.len() {
-                break;
+            if settled(i, bounded, ho, prev) {
+                return js;
             }
+            prev = bounded;
+        }
+        if let Some(rq) = &policy.rqmc
+            && self.randomise(rq, js, false, sc)
+        {
+            js = self.js_totals(&policy.levels[0], sc).0;
         }
         js
+    }
+
+    /// The randomised level over the sources not yet randomised: only the unresolved ones
+    /// (`unresolved_only`) or all. Whether it integrated any.
+    fn randomise(&self, rq: &Rqmc, estimate: f64, unresolved_only: bool, sc: &mut Scratch) -> bool {
+        let tol = RANDOMISED_SHARE * js_bound(estimate);
+        let scale = self.mark_randomised(tol, unresolved_only, sc);
+        if scale == 0.0 {
+            return false;
+        }
+        for c in 0..2 * self.k {
+            if sc.refine[c] {
+                sc.src[c] = self.rqmc_source(rq, c, tol * sc.w[c] / scale, sc);
+                sc.randomised[c] = true;
+            }
+        }
+        true
+    }
+
+    /// The totals of the sources' values as they stand (no source integrated).
+    fn js_totals(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
+        sc.refine.clear();
+        sc.refine.resize(2 * self.k, false);
+        self.js_quadrature(quad, sc)
     }
 }

@@ -1,6 +1,5 @@
 //! The quadrature rules of the JS estimator, laid out once per model for every pair of
-//! components: tensor Gauss–Hermite and scrambled Sobol points (the ball rule of narrow
-//! components is in `narrow`).
+//! components: tensor Gauss–Hermite and scrambled Sobol points.
 
 use super::gauss::{gauss_hermite, sobol_normal};
 use super::kernels;
@@ -35,8 +34,8 @@ pub(super) enum Rule {
 pub(super) struct Quad {
     pub(super) nq: usize,
     pub(super) qw: Vec<f32>,
-    /// ln of the weights (the ball rule only; −∞ on padding).
-    pub(super) lqw: Vec<f32>,
+    /// The largest norm of a node in standard coordinates (`quadrature::PRUNE`).
+    pub(super) radius: f64,
     pub(super) cz: Vec<f32>,
     pub(super) cz2: Vec<f32>,
 }
@@ -107,10 +106,16 @@ impl MixtureScorer {
                 }
             }
         }
+        let radius = zs
+            .chunks_exact(dy)
+            .zip(qw)
+            .filter(|(_, w)| **w > 0.0)
+            .map(|(z, _)| z.iter().map(|v| v * v).sum::<f64>().sqrt())
+            .fold(0.0, f64::max);
         Quad {
             nq,
+            radius,
             qw: qw.iter().map(|&w| w as f32).collect(),
-            lqw: Vec::new(),
             cz,
             cz2,
         }

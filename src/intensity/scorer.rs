@@ -14,11 +14,12 @@ use crate::model::Gmm;
 pub enum JsMethod {
     /// Tensor Gauss–Hermite quadrature of the bounded form JS = ln 2 − E_m[H(f / (f + g))]
     /// with `nodes` points per dimension per component (default 4). With `adaptive`, each
-    /// frame is refined through the levels of `refine::LEVELS` until the bounded and the
-    /// Hershey–Olsen form at the same nodes agree (or two levels do), and, for a 3-sample
-    /// future, narrow components and crossing slabs take their special paths (`narrow`,
-    /// `slab`). Without it, every component is integrated at its own nodes once (the plain
-    /// tensor rule, the accuracy audit's reference).
+    /// frame is refined through the levels of `refine` until the bounded and the
+    /// Hershey–Olsen form at the same nodes agree (or two levels do), and the sources whose
+    /// integrand the tensor rules do not resolve are integrated by randomised quasi-Monte
+    /// Carlo to an error estimate of its own (`rqmc`). Without it, every component is
+    /// integrated at its own nodes once (the plain tensor rule, the accuracy audit's
+    /// reference).
     Quadrature { nodes: usize, adaptive: bool },
     /// Monte Carlo as in the study (Hershey & Olsen): `samples` draws from each of f and g,
     /// seeded per frame.
@@ -73,18 +74,20 @@ pub struct Scratch {
     pub(super) acc: Vec<f32>,
     pub(super) acc2: Vec<f32>,
     pub(super) head: Vec<f64>,
-    /// Components taken out as narrow, this frame (see `narrow`).
-    pub(super) narrow: Vec<bool>,
-    /// Per narrow component, the one whose ball it shares (itself for a ball's owner).
-    pub(super) owner: Vec<usize>,
-    pub(super) group: Vec<bool>,
-    /// Their balls' correction (H and Hershey–Olsen sums), once computed this frame.
-    pub(super) ball_sums: Option<(f64, f64)>,
     /// Per source (component of [f; g]), its share of the bounded and Hershey–Olsen sums at
     /// the last level that integrated it.
     pub(super) src: Vec<(f64, f64)>,
     /// The sources integrated at this level (all when empty).
     pub(super) refine: Vec<bool>,
+    /// The targets kept at the source being integrated (`quadrature::PRUNE`).
+    pub(super) kept: Vec<bool>,
+    /// Per target, the whitened offset of the source's mean from its own and its squared
+    /// norm (`quadrature::fill_terms`).
+    pub(super) offsets: Vec<([f32; 4], f64)>,
+    /// Sources in order of weight (`rqmc`).
+    pub(super) order: Vec<usize>,
+    /// The sources the randomised level has integrated this frame (`rqmc`).
+    pub(super) randomised: Vec<bool>,
     pub(super) cost: Vec<f64>,
     pub(super) emd: ot::Emd,
     pub(super) samples: Vec<f64>,

@@ -32,8 +32,8 @@ mod tests {
     #[test]
     fn vector_and_baseline_builds_agree_bit_for_bit() {
         // Random 3-D mixtures (K = 4) with fixed covariances, one of f's components narrow
-        // (`narrow`); the AVX2 and AVX-512 builds (where the CPU has them) against the
-        // baseline build of the same code.
+        // (sources it lies in go to the randomised level, `rqmc`); the AVX2 and AVX-512 builds
+        // (where the CPU has them) against the baseline build of the same code.
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
         let mut cov = |s: f64| {
             let a: Vec<f64> = (0..9).map(|_| rng.random::<f64>() - 0.5).collect();
@@ -68,7 +68,7 @@ mod tests {
             js: true,
             w2: false,
         };
-        let mut with_narrow = 0;
+        let mut randomised = 0;
         for _ in 0..200 {
             let w = |rng: &mut Xoshiro256PlusPlus| {
                 let v: Vec<f64> = (0..4).map(|_| rng.random::<f64>().powi(3) + 1e-9).collect();
@@ -79,7 +79,7 @@ mod tests {
             let mf: Vec<f64> = (0..12).map(|_| 2.0 * rng.random::<f64>() - 1.0).collect();
             let mg: Vec<f64> = (0..12).map(|_| 2.0 * rng.random::<f64>() - 1.0).collect();
             let b = base.score(&wf, &mf, &wg, &mg, which, 0, &mut sc).js;
-            with_narrow += sc.narrow.contains(&true) as usize;
+            randomised += sc.randomised.contains(&true) as usize;
             for fast in &builds {
                 let a = fast.score(&wf, &mf, &wg, &mg, which, 0, &mut sc).js;
                 assert_eq!(a.to_bits(), b.to_bits(), "{:?}: {a} vs {b}", fast.simd);
@@ -87,8 +87,8 @@ mod tests {
             assert!((0.0..=std::f64::consts::LN_2).contains(&b));
         }
         assert!(
-            with_narrow > 50,
-            "{with_narrow} of 200 frames had a narrow component"
+            randomised > 50,
+            "{randomised} of 200 frames went to the randomised level"
         );
     }
 }

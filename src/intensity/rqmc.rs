@@ -1,0 +1,207 @@
+//! The randomised level of the JS estimator: sources whose integrand the tensor rules cannot
+//! resolve, integrated by randomised quasi-Monte Carlo with an error estimate of its own.
+//!
+//! Whether a tensor rule resolves a source c is known before a node is placed: the integrand
+//! H(π(x)) changes where log f − log g does, and each target component e enters it through
+//! log N_e, a quadratic whose curvature in c's whitened coordinates is that of Σ_e seen from
+//! c. Where some target of the frame (of weight ≥ `FEATURE_WEIGHT`, its mean within
+//! `COVER` of c's) has a standard deviation under `RESOLVED` in c's frame, c's integrand has a
+//! feature thinner than the spacing of the rules' nodes (Gauss–Hermite with 4 and 6 nodes:
+//! 1.1 and 0.8 between the central nodes), and no comparison of such rules can tell whether
+//! they missed it. Such a source is *unresolved*.
+//!
+//! An unresolved source is integrated by `SCRAMBLES` independent Owen scrambles of the Sobol
+//! sequence, in blocks (`BLOCKS`) until the standard error of the scrambles' mean, times
+//! `Z`, is within the source's share of the tolerance. Each scramble's estimate is unbiased,
+//! so the spread of the scrambles estimates the error whatever the integrand's shape; a
+//! feature that none of n points per scramble hits carries at most about ½·w_c·ln 2 / n of
+//! the result, where it escapes the estimate. Sources so light that ½·w_c·ln 2 (the most a
+//! source can be off by: both the rule's value and the true one lie in [0, ½·w_c·ln 2]) fits
+//! into a quarter of the tolerance keep their tensor-rule value.
+
+use super::mixture::MixtureScorer;
+use super::quadrature::SKIP_SOURCE;
+use super::rules::Quad;
+use super::scorer::Scratch;
+use crate::intensity::gauss::sobol_normal;
+
+/// Independent scrambles of the randomised level: the standard error of their mean has 7
+/// degrees of freedom, so `Z` = 3 standard errors hold with 98 % (Student's t).
+pub(super) const SCRAMBLES: usize = 8;
+
+/// Points per scramble added at each step (cumulative 16, 32, 64, 128, 256, 512): the prefixes of
+/// a scrambled Sobol sequence of length 2^m, each a (t, m, 3)-net.
+const BLOCKS: [usize; 6] = [16, 16, 32, 64, 128, 256];
+
+/// The error estimate of an unresolved source is `Z` standard errors of the scrambles' mean.
+const Z: f64 = 3.0;
+
+/// A target whose smallest standard deviation in a source's whitened frame is under this
+/// leaves the source unresolved by the tensor rules.
+pub(super) const RESOLVED: f64 = 0.4;
+
+/// Targets lighter than this do not make a source unresolved: the part of E_m[H] where such
+/// a component changes π is at most about its weight times ln 2 (1.4e-5 nats).
+const FEATURE_WEIGHT: f64 = 2e-5;
+
+/// Squared Mahalanobis distance (in the source's frame) within which a target's mean makes
+/// its feature part of the source's integrand (6 standard deviations; beyond it the source's
+/// density is under e^-18 of its peak).
+const COVER: f64 = 36.0;
+
+/// The scrambles' seeds: any fixed values (the points are part of the model's layout, the
+/// same on every run), none that of another rule.
+const SEEDS: [u32; SCRAMBLES] = [
+    0x5ca1_0001,
+    0x5ca1_0002,
+    0x5ca1_0003,
+    0x5ca1_0004,
+    0x5ca1_0005,
+    0x5ca1_0006,
+    0x5ca1_0007,
+    0x5ca1_0008,
+];
+
+/// The randomised level laid out: `blocks[b][r]` the b-th block of points of scramble r.
+#[derive(Debug, Clone)]
+pub(super) struct Rqmc {
+    blocks: Vec<Vec<Quad>>,
+}
+
+impl MixtureScorer {
+    /// Lays out the randomised level for every (source, target) pair.
+    pub(super) fn layout_rqmc(&self) -> Rqmc {
+        let dy = self.dy;
+        let total: usize = BLOCKS.iter().sum();
+        let points: Vec<Vec<f64>> = SEEDS.iter().map(|&s| sobol_normal(total, dy, s)).collect();
+        let mut blocks = Vec::new();
+        let mut start = 0;
+        for &n in &BLOCKS {
+            let row = points
+                .iter()
+                .map(|p| {
+                    let nq = super::kernels::padded(n);
+                    let mut zs = p[start * dy..(start + n) * dy].to_vec();
+                    zs.resize(nq * dy, 0.0);
+                    let mut qw = vec![1.0 / n as f64; n];
+                    qw.resize(nq, 0.0);
+                    self.layout_nodes(&zs, &qw)
+                })
+                .collect();
+            blocks.push(row);
+            start += n;
+        }
+        Rqmc { blocks }
+    }
+
+    /// The smallest variance of every target e in every source c's whitened frame (the
+    /// smallest eigenvalue of P_c Σ_e P_cᵀ), 2K×2K.
+    pub(super) fn finest_variances(&self) -> Vec<f64> {
+        let n2 = 2 * self.k;
+        let mut v = vec![0.0; n2 * n2];
+        for c in 0..n2 {
+            let pc = self.matrix(&self.p_inv, c);
+            for e in 0..n2 {
+                let a = &pc * self.matrix(&self.l_y, e);
+                let ev = nalgebra::SymmetricEigen::new(&a * a.transpose()).eigenvalues;
+                v[c * n2 + e] = ev.iter().copied().fold(f64::INFINITY, f64::min);
+            }
+        }
+        v
+    }
+
+    /// Whether source c's integrand has, this frame, a feature the tensor rules cannot resolve
+    /// (see the module doc).
+    pub(super) fn unresolved(&self, c: usize, sc: &Scratch) -> bool {
+        let n2 = 2 * self.k;
+        let r2 = RESOLVED * RESOLVED;
+        (0..n2).any(|e| {
+            e != c
+                && sc.w[e] >= FEATURE_WEIGHT
+                && self.finest[c * n2 + e] < r2
+                && self.mahalanobis2(c, e, &sc.m) < COVER
+        })
+    }
+
+    /// Marks in `sc.refine` the sources that the randomised level integrates now: those not
+    /// yet randomised (`sc.randomised`), of weight ≥ SKIP_SOURCE, unresolved where
+    /// `unresolved_only`, but for the lightest whose most possible errors (½·w·ln 2 each) add
+    /// up to at most a quarter of `tol`. Returns the root sum of squares of the weights of
+    /// those marked (0 for none): source c's share of `tol` is w_c / that, so that the shares'
+    /// root sum of squares, which bounds the sum of independent errors, is `tol`.
+    pub(super) fn mark_randomised(&self, tol: f64, unresolved_only: bool, sc: &mut Scratch) -> f64 {
+        let n2 = 2 * self.k;
+        sc.refine.clear();
+        sc.refine.resize(n2, false);
+        sc.order.clear();
+        for c in 0..n2 {
+            if !sc.randomised[c]
+                && sc.w[c] >= SKIP_SOURCE
+                && (!unresolved_only || self.unresolved(c, sc))
+            {
+                sc.order.push(c);
+            }
+        }
+        sc.order.sort_by(|&a, &b| sc.w[a].total_cmp(&sc.w[b]));
+        let mut kept = 0.0;
+        let mut weight2 = 0.0;
+        for &c in &sc.order {
+            kept += 0.5 * sc.w[c] * std::f64::consts::LN_2;
+            if kept > 0.25 * tol {
+                sc.refine[c] = true;
+                weight2 += sc.w[c] * sc.w[c];
+            }
+        }
+        weight2.sqrt()
+    }
+
+    /// Source c's shares ½·w_c·E_c[H] and ½·w_c·E_c[log own/m] by the randomised level, with
+    /// blocks added until Z standard errors of the bounded share are within `tol` (nats), or
+    /// the blocks run out.
+    #[inline(always)]
+    pub(super) fn rqmc_source_body(
+        &self,
+        rq: &Rqmc,
+        c: usize,
+        tol: f64,
+        sc: &mut Scratch,
+    ) -> (f64, f64) {
+        let mut sum = [0.0f64; SCRAMBLES];
+        let mut sum_ho = [0.0f64; SCRAMBLES];
+        let mut n = 0usize;
+        let (mut mean, mut mean_ho) = (0.0, 0.0);
+        for (row, &size) in rq.blocks.iter().zip(&BLOCKS) {
+            sc.terms.resize(2 * self.k * row[0].nq, 0.0);
+            for (r, quad) in row.iter().enumerate() {
+                let (v, v_ho) = self.source_sums(quad, c, sc);
+                sum[r] += size as f64 * v;
+                sum_ho[r] += size as f64 * v_ho;
+            }
+            n += size;
+            let est = sum.map(|s| s / n as f64);
+            mean = est.iter().sum::<f64>() / SCRAMBLES as f64;
+            mean_ho = sum_ho.iter().sum::<f64>() / (n * SCRAMBLES) as f64;
+            let var = est.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / (SCRAMBLES - 1) as f64;
+            let se = (var / SCRAMBLES as f64).sqrt();
+            if Z * se <= tol {
+                break;
+            }
+        }
+        (mean, mean_ho)
+    }
+
+    /// `rqmc_source_body` in the widest build of the node loops the CPU runs.
+    pub(super) fn rqmc_source(
+        &self,
+        rq: &Rqmc,
+        c: usize,
+        tol: f64,
+        sc: &mut Scratch,
+    ) -> (f64, f64) {
+        rqmc_source_in(self.simd, self, rq, c, tol, sc)
+    }
+}
+
+crate::simd::simd_builds! {
+    fn rqmc_source_in(m: &MixtureScorer, rq: &Rqmc, c: usize, tol: f64, sc: &mut Scratch) -> (f64, f64) = MixtureScorer::rqmc_source_body;
+}
