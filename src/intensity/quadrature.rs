@@ -11,10 +11,16 @@ use super::mixture::MixtureScorer;
 use super::rules::Quad;
 use super::scorer::Scratch;
 
-/// Sources (components of f or g) lighter than this are not integrated: their integral
-/// E_c[H] ∈ [0, ln 2] is taken as ln 2 / 2, which moves the result by at most ½·w·(ln 2)/2
-/// (4e-5 nats over 12 sources, 2 % of the accuracy bound).
+/// Sources (components of f or g) lighter than this are never integrated (`light_sources`),
+/// so that the node loops see only sources whose own term is above −11 (`kernels`).
 pub(super) const SKIP_SOURCE: f64 = 2e-5;
+
+/// The share of the accuracy bound's floor (`audit::js_bound(0)`, 0.002 nats) that the light
+/// sources may take in the adaptive estimator: the lightest sources of a frame are not
+/// integrated while their most possible errors, w·(ln 2)/4 each (E_c[H] ∈ [0, ln 2] taken as
+/// ln 2 / 2), add up to at most this share (1.25e-4 nats: a total weight of 7.2e-4), so the
+/// error they make is within it by construction.
+pub(super) const LIGHT_SHARE: f64 = 0.0625;
 
 /// A target e is left out of a source c's node sums where w_e·N_e is below e^-PRUNE of
 /// w_c·N_c at every node of c, by a bound from the distance of the means and the nodes'
@@ -35,11 +41,34 @@ impl MixtureScorer {
         sc.refine.clear();
         sc.src.clear();
         sc.src.resize(n2, (0.0, 0.0));
+        self.light_sources(sc);
+    }
+
+    /// Marks in `sc.light` the sources left out of every level: the lightest, in order of
+    /// weight, while the sum of their most possible errors w·(ln 2)/4 is within the policy's
+    /// budget (`refine`), and always those under `SKIP_SOURCE` (12 of them add up to 4e-5
+    /// nats, within the adaptive budget).
+    fn light_sources(&self, sc: &mut Scratch) {
+        let n2 = 2 * self.k;
+        let budget = self.refinement.light_budget;
+        sc.light.clear();
+        sc.light.resize(n2, false);
+        sc.order.clear();
+        sc.order.extend(0..n2);
+        sc.order.sort_by(|&a, &b| sc.w[a].total_cmp(&sc.w[b]));
+        let mut spent = 0.0;
+        for &c in &sc.order {
+            spent += 0.25 * sc.w[c] * std::f64::consts::LN_2;
+            if spent > budget && sc.w[c] >= SKIP_SOURCE {
+                break;
+            }
+            sc.light[c] = true;
+        }
     }
 
     /// The body of `js_quadrature` (compiled once per build, `simd`): the sum over sources,
     /// each from its integral at this level, or its value of the level before where the level
-    /// does not refine it (`sc.refine`), or the light-source value (`SKIP_SOURCE`).
+    /// does not refine it (`sc.refine`), or the light-source value (`light_sources`).
     #[inline(always)]
     pub(super) fn js_quadrature_body(&self, quad: &Quad, sc: &mut Scratch) -> (f64, f64) {
         let n2 = 2 * self.k;
@@ -52,7 +81,7 @@ impl MixtureScorer {
                 // Not refined at this level: its value from the level before.
                 sc.src[c]
             } else {
-                let s = if wc < SKIP_SOURCE {
+                let s = if sc.light[c] {
                     // E_c[H] as ln 2 / 2, and E_c[log own/m] as the rest of ln 2, so that
                     // the refinement check is not disturbed.
                     let v = 0.5 * wc * 0.5 * std::f64::consts::LN_2;

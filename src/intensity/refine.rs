@@ -6,6 +6,7 @@
 
 use super::audit::js_bound;
 use super::mixture::MixtureScorer;
+use super::quadrature::LIGHT_SHARE;
 use super::rqmc::Rqmc;
 use super::rules::{MAX_FUTURE, MAX_NODES, MAX_POINTS, Quad, Rule};
 use super::scorer::{JsMethod, Scratch};
@@ -21,8 +22,9 @@ const FINER_STEP: usize = 2;
 const TOLERANCE: f64 = 0.25;
 
 /// The share of the accuracy bound left to the randomised level's error estimate (`rqmc`):
-/// with the forms' tolerance (a quarter) and the light sources it keeps (an eighth) the
-/// estimate stays within the bound.
+/// with the forms' tolerance (a quarter), the unresolved light sources it keeps (an eighth)
+/// and the sources left out of every level (a sixteenth, `LIGHT_SHARE`) the estimate stays
+/// within the bound.
 const RANDOMISED_SHARE: f64 = 0.5;
 
 /// Two successive levels that agree end the refinement only if the forms at the finer one
@@ -43,6 +45,10 @@ pub(super) struct Refinement {
     /// The randomised level (adaptive only): for the sources the tensor rules do not
     /// resolve, after the first level, and for every source left unsettled after the last.
     rqmc: Option<Rqmc>,
+    /// Nats the light sources may take (`quadrature::light_sources`): `LIGHT_SHARE` of the
+    /// bound's floor when adaptive; 0 for the plain rules (the audit's references), which
+    /// leave out only the sources under `SKIP_SOURCE`.
+    pub(super) light_budget: f64,
 }
 
 impl Refinement {
@@ -61,6 +67,7 @@ impl Refinement {
                             .push(mix.lay_out(Rule::GaussHermite { nodes: finer }));
                     }
                     r.rqmc = Some(mix.layout_rqmc());
+                    r.light_budget = LIGHT_SHARE * js_bound(0.0);
                 }
             }
             JsMethod::QuasiMonteCarlo { points, seed } => {
@@ -149,15 +156,12 @@ impl MixtureScorer {
     /// (`unresolved_only`) or all. Whether it integrated any.
     fn randomise(&self, rq: &Rqmc, estimate: f64, unresolved_only: bool, sc: &mut Scratch) -> bool {
         let tol = RANDOMISED_SHARE * js_bound(estimate);
-        let scale = self.mark_randomised(tol, unresolved_only, sc);
-        if scale == 0.0 {
+        if !self.mark_randomised(tol, unresolved_only, sc) {
             return false;
         }
+        self.rqmc_sources(rq, tol, sc);
         for c in 0..2 * self.k {
-            if sc.refine[c] {
-                sc.src[c] = self.rqmc_source(rq, c, tol * sc.w[c] / scale, sc);
-                sc.randomised[c] = true;
-            }
+            sc.randomised[c] |= sc.refine[c];
         }
         true
     }

@@ -10,17 +10,17 @@
 //! 1.1 and 0.8 between the central nodes), and no comparison of such rules can tell whether
 //! they missed it. Such a source is *unresolved*.
 //!
-//! An unresolved source is integrated by `SCRAMBLES` independent Owen scrambles of the Sobol
-//! sequence, in blocks (`BLOCKS`) until the standard error of the scrambles' mean, times
-//! `Z`, is within the source's share of the tolerance. Each scramble's estimate is unbiased,
-//! so the spread of the scrambles estimates the error whatever the integrand's shape; a
+//! The unresolved sources are integrated together by `SCRAMBLES` independent Owen scrambles of
+//! the Sobol sequence, in blocks (`BLOCKS`) until the standard error of the scrambles' mean of
+//! their total, times `Z`, is within the tolerance (`rqmc_sources_body`). Each scramble's
+//! estimate is unbiased, so the spread of the scrambles estimates the error whatever the
+//! integrand's shape; a
 //! feature that none of n points per scramble hits carries at most about ½·w_c·ln 2 / n of
 //! the result, where it escapes the estimate. Sources so light that ½·w_c·ln 2 (the most a
 //! source can be off by: both the rule's value and the true one lie in [0, ½·w_c·ln 2]) fits
 //! into a quarter of the tolerance keep their tensor-rule value.
 
 use super::mixture::MixtureScorer;
-use super::quadrature::SKIP_SOURCE;
 use super::rules::Quad;
 use super::scorer::Scratch;
 use crate::intensity::gauss::sobol_normal;
@@ -124,84 +124,138 @@ impl MixtureScorer {
     }
 
     /// Marks in `sc.refine` the sources that the randomised level integrates now: those not
-    /// yet randomised (`sc.randomised`), of weight ≥ SKIP_SOURCE, unresolved where
+    /// yet randomised (`sc.randomised`), not light (`quadrature::LIGHT_SHARE`), unresolved where
     /// `unresolved_only`, but for the lightest whose most possible errors (½·w·ln 2 each) add
-    /// up to at most a quarter of `tol`. Returns the root sum of squares of the weights of
-    /// those marked (0 for none): source c's share of `tol` is w_c / that, so that the shares'
-    /// root sum of squares, which bounds the sum of independent errors, is `tol`.
-    pub(super) fn mark_randomised(&self, tol: f64, unresolved_only: bool, sc: &mut Scratch) -> f64 {
+    /// up to at most a quarter of `tol`. Whether it marked any.
+    pub(super) fn mark_randomised(
+        &self,
+        tol: f64,
+        unresolved_only: bool,
+        sc: &mut Scratch,
+    ) -> bool {
         let n2 = 2 * self.k;
         sc.refine.clear();
         sc.refine.resize(n2, false);
         sc.order.clear();
         for c in 0..n2 {
-            if !sc.randomised[c]
-                && sc.w[c] >= SKIP_SOURCE
-                && (!unresolved_only || self.unresolved(c, sc))
-            {
+            if !sc.randomised[c] && !sc.light[c] && (!unresolved_only || self.unresolved(c, sc)) {
                 sc.order.push(c);
             }
         }
         sc.order.sort_by(|&a, &b| sc.w[a].total_cmp(&sc.w[b]));
         let mut kept = 0.0;
-        let mut weight2 = 0.0;
+        let mut any = false;
         for &c in &sc.order {
             kept += 0.5 * sc.w[c] * std::f64::consts::LN_2;
             if kept > 0.25 * tol {
                 sc.refine[c] = true;
-                weight2 += sc.w[c] * sc.w[c];
+                any = true;
             }
         }
-        weight2.sqrt()
+        any
     }
 
-    /// Source c's shares ½·w_c·E_c[H] and ½·w_c·E_c[log own/m] by the randomised level, with
-    /// blocks added until Z standard errors of the bounded share are within `tol` (nats), or
-    /// the blocks run out.
+    /// The shares ½·w_c·E_c[H] and ½·w_c·E_c[log own/m] of the sources marked in `sc.refine`
+    /// by the randomised level, into `sc.src`, integrated together until Z standard errors of
+    /// their total are within `tol` (nats), or the blocks run out.
+    ///
+    /// Every source uses the same scrambles, so scramble r's estimates of all the sources add
+    /// up to an unbiased estimate of the total, independent of the other scrambles': the
+    /// spread of those totals is the error estimate, correlations between the sources
+    /// included. Each step adds the next block to the source whose own variance is largest
+    /// per point it costs (the greedy order of the most error removed per point), so that a
+    /// light or smooth source is not refined for the sake of a share of the tolerance it does
+    /// not need.
     #[inline(always)]
-    pub(super) fn rqmc_source_body(
-        &self,
-        rq: &Rqmc,
-        c: usize,
-        tol: f64,
-        sc: &mut Scratch,
-    ) -> (f64, f64) {
-        let mut sum = [0.0f64; SCRAMBLES];
-        let mut sum_ho = [0.0f64; SCRAMBLES];
-        let mut n = 0usize;
-        let (mut mean, mut mean_ho) = (0.0, 0.0);
-        for (row, &size) in rq.blocks.iter().zip(&BLOCKS) {
-            sc.terms.resize(2 * self.k * row[0].nq, 0.0);
-            for (r, quad) in row.iter().enumerate() {
-                let (v, v_ho) = self.source_sums(quad, c, sc);
-                sum[r] += size as f64 * v;
-                sum_ho[r] += size as f64 * v_ho;
+    pub(super) fn rqmc_sources_body(&self, rq: &Rqmc, tol: f64, sc: &mut Scratch) {
+        let n2 = 2 * self.k;
+        sc.rq_state.clear();
+        sc.rq_state.resize(n2, SourceRun::default());
+        // Taken out of the scratch while the blocks borrow it (no allocation per frame).
+        let mut marked = std::mem::take(&mut sc.marked);
+        marked.clear();
+        marked.extend((0..n2).filter(|&c| sc.refine[c]));
+        for &c in &marked {
+            self.rqmc_block(rq, c, sc);
+        }
+        loop {
+            let mut total = [0.0f64; SCRAMBLES];
+            for &c in &marked {
+                let st = &sc.rq_state[c];
+                for (t, s) in total.iter_mut().zip(&st.sum) {
+                    *t += s / st.n as f64;
+                }
             }
-            n += size;
-            let est = sum.map(|s| s / n as f64);
-            mean = est.iter().sum::<f64>() / SCRAMBLES as f64;
-            mean_ho = sum_ho.iter().sum::<f64>() / (n * SCRAMBLES) as f64;
-            let var = est.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / (SCRAMBLES - 1) as f64;
-            let se = (var / SCRAMBLES as f64).sqrt();
-            if Z * se <= tol {
+            if Z * Z * spread2(&total) <= tol * tol {
                 break;
             }
+            // The source whose variance falls most per point of its next block.
+            let next = marked
+                .iter()
+                .copied()
+                .filter(|&c| sc.rq_state[c].blocks < BLOCKS.len())
+                .map(|c| {
+                    let st = &sc.rq_state[c];
+                    let est = st.sum.map(|s| s / st.n as f64);
+                    (c, spread2(&est) / BLOCKS[st.blocks] as f64)
+                })
+                .max_by(|a, b| a.1.total_cmp(&b.1));
+            match next {
+                Some((c, _)) => self.rqmc_block(rq, c, sc),
+                None => break,
+            }
         }
-        (mean, mean_ho)
+        for &c in &marked {
+            let st = &sc.rq_state[c];
+            let den = (st.n * SCRAMBLES) as f64;
+            sc.src[c] = (
+                st.sum.iter().sum::<f64>() / den,
+                st.sum_ho.iter().sum::<f64>() / den,
+            );
+        }
+        sc.marked = marked;
     }
 
-    /// `rqmc_source_body` in the widest build of the node loops the CPU runs.
-    pub(super) fn rqmc_source(
-        &self,
-        rq: &Rqmc,
-        c: usize,
-        tol: f64,
-        sc: &mut Scratch,
-    ) -> (f64, f64) {
-        rqmc_source_in(self.simd, self, rq, c, tol, sc)
+    /// Adds source c's next block of points to its sums (`sc.rq_state[c]`).
+    #[inline(always)]
+    fn rqmc_block(&self, rq: &Rqmc, c: usize, sc: &mut Scratch) {
+        let b = sc.rq_state[c].blocks;
+        let (row, size) = (&rq.blocks[b], BLOCKS[b]);
+        sc.terms.resize(2 * self.k * row[0].nq, 0.0);
+        for (r, quad) in row.iter().enumerate() {
+            let (v, v_ho) = self.source_sums(quad, c, sc);
+            let st = &mut sc.rq_state[c];
+            st.sum[r] += size as f64 * v;
+            st.sum_ho[r] += size as f64 * v_ho;
+        }
+        let st = &mut sc.rq_state[c];
+        st.n += size;
+        st.blocks += 1;
+    }
+
+    /// `rqmc_sources_body` in the widest build of the node loops the CPU runs.
+    pub(super) fn rqmc_sources(&self, rq: &Rqmc, tol: f64, sc: &mut Scratch) {
+        rqmc_sources_in(self.simd, self, rq, tol, sc)
     }
 }
 
+/// One source's run through the randomised level: per scramble, the sums of its shares over
+/// its points so far (each point's value times the block's size, so that sum / n is the
+/// scramble's estimate), the points per scramble and the blocks taken.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct SourceRun {
+    sum: [f64; SCRAMBLES],
+    sum_ho: [f64; SCRAMBLES],
+    n: usize,
+    blocks: usize,
+}
+
+/// The squared standard error of the mean of the scrambles' estimates `est`.
+fn spread2(est: &[f64; SCRAMBLES]) -> f64 {
+    let mean = est.iter().sum::<f64>() / SCRAMBLES as f64;
+    est.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / ((SCRAMBLES - 1) * SCRAMBLES) as f64
+}
+
 crate::simd::simd_builds! {
-    fn rqmc_source_in(m: &MixtureScorer, rq: &Rqmc, c: usize, tol: f64, sc: &mut Scratch) -> (f64, f64) = MixtureScorer::rqmc_source_body;
+    fn rqmc_sources_in(m: &MixtureScorer, rq: &Rqmc, tol: f64, sc: &mut Scratch) -> () = MixtureScorer::rqmc_sources_body;
 }

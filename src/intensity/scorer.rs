@@ -84,8 +84,14 @@ pub struct Scratch {
     /// Per target, the whitened offset of the source's mean from its own and its squared
     /// norm (`quadrature::fill_terms`).
     pub(super) offsets: Vec<([f32; 4], f64)>,
-    /// Sources in order of weight (`rqmc`).
+    /// The sources left out of every level this frame (`quadrature::LIGHT_SHARE`).
+    pub(super) light: Vec<bool>,
+    /// Sources in order of weight (`rqmc`, `quadrature::light_sources`).
     pub(super) order: Vec<usize>,
+    /// The sources the randomised level integrates together (`rqmc`).
+    pub(super) marked: Vec<usize>,
+    /// Per source, its run through the randomised level (`rqmc`).
+    pub(super) rq_state: Vec<super::rqmc::SourceRun>,
     /// The sources the randomised level has integrated this frame (`rqmc`).
     pub(super) randomised: Vec<bool>,
     pub(super) cost: Vec<f64>,
