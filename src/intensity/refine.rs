@@ -22,9 +22,10 @@ const FINER_STEP: usize = 2;
 const TOLERANCE: f64 = 0.25;
 
 /// The share of the accuracy bound left to the randomised level's error estimate (`rqmc`):
-/// with the forms' tolerance (a quarter), the unresolved light sources it keeps (an eighth)
-/// and the sources left out of every level (a sixteenth, `LIGHT_SHARE`) the estimate stays
-/// within the bound.
+/// with the forms' tolerance (a quarter), the unresolved light sources it keeps (an eighth),
+/// the marginal ones not refined (a sixteenth, `KEPT_MARGINAL`) and the sources left out of
+/// every level (a sixteenth of the bound's floor, `LIGHT_SHARE`) the estimate stays within
+/// the bound.
 const RANDOMISED_SHARE: f64 = 0.5;
 
 /// Two successive levels that agree end the refinement only if the forms at the finer one
@@ -34,6 +35,10 @@ const CONVERGED_FORMS: f64 = 4.0;
 /// Above this JS (nats: nearly disjoint f and g, the integrand on a thin layer between them
 /// where both forms can miss alike) the first level is always checked against the next.
 const HIGH_JS: f64 = std::f64::consts::LN_2 / 2.0;
+
+/// The share of the accuracy bound left to the features of the lightest targets that leave
+/// sources marginal (`rqmc::marginal`), which do not make them refined (`mark_marginal`).
+const KEPT_MARGINAL: f64 = 0.0625;
 
 /// One scorer's levels, laid out.
 #[derive(Debug, Clone, Default)]
@@ -80,18 +85,6 @@ impl Refinement {
     }
 }
 
-/// Whether a frame stops at tensor level `level` with the bounded estimate `bounded`, the
-/// Hershey–Olsen one `ho` and the bounded estimate `prev` of the level before (NaN at the
-/// first): the forms agree, or the levels do and the forms nearly.
-fn settled(level: usize, bounded: f64, ho: f64, prev: f64) -> bool {
-    let tol = TOLERANCE * js_bound(bounded);
-    let forms = (bounded - ho).abs();
-    if level == 0 && bounded > HIGH_JS {
-        return false;
-    }
-    forms <= tol || ((bounded - prev).abs() <= tol && forms <= CONVERGED_FORMS * tol)
-}
-
 /// Checks a `rule` of `count` nodes or points (`unit`): an error unless 1..=max and a future
 /// of at most MAX_FUTURE samples.
 fn check(
@@ -117,20 +110,33 @@ fn check(
 impl MixtureScorer {
     /// JS of the frame in `sc` by the levels: the first tensor level over every source; the
     /// randomised level over the sources it does not resolve (`rqmc`); the finer tensor level
-    /// over the others where the forms disagree; the randomised level over those still
-    /// unsettled. A source the randomised level has integrated keeps that value.
+    /// over the others where the forms disagree, or over the marginal sources only where the
+    /// forms agree but some are left (`rqmc::marginal`: there only two levels' agreement,
+    /// with the forms within `CONVERGED_FORMS` tolerances, settles the frame); the randomised
+    /// level over the sources still unsettled. A source the
+    /// randomised level has integrated keeps that value.
     pub(super) fn js_refined(&self, sc: &mut Scratch) -> f64 {
         let n2 = 2 * self.k;
         let policy = &self.refinement;
         self.prepare_frame(sc);
+        // Marginal sources matter only where a finer level and the randomised one can follow
+        // (the plain rules, the audit's references, stop at their one level).
+        let refinable = policy.rqmc.is_some() && policy.levels.len() > 1;
+        if policy.rqmc.is_some() {
+            self.thinnest_targets(sc);
+        }
         sc.randomised.clear();
         sc.randomised.resize(n2, false);
         let mut js = f64::NAN;
         let mut prev = f64::NAN;
+        // Whether the finer level refines only the marginal sources (marked in `sc.refine`).
+        let mut only_marginal = false;
         for (i, quad) in policy.levels.iter().enumerate() {
-            // Every source the randomised level has not integrated.
-            sc.refine.clear();
-            sc.refine.extend(sc.randomised.iter().map(|r| !r));
+            if !only_marginal {
+                // Every source the randomised level has not integrated.
+                sc.refine.clear();
+                sc.refine.extend(sc.randomised.iter().map(|r| !r));
+            }
             let (mut bounded, mut ho) = self.js_quadrature(quad, sc);
             if i == 0
                 && let Some(rq) = &policy.rqmc
@@ -139,7 +145,19 @@ impl MixtureScorer {
                 (bounded, ho) = self.js_totals(quad, sc);
             }
             js = bounded;
-            if settled(i, bounded, ho, prev) {
+            let tol = TOLERANCE * js_bound(bounded);
+            let forms = (bounded - ho).abs();
+            let levels = (bounded - prev).abs() <= tol && forms <= CONVERGED_FORMS * tol;
+            if i == 0 {
+                if bounded <= HIGH_JS && forms <= tol {
+                    if !refinable || !self.mark_marginal(js_bound(bounded), sc) {
+                        return js;
+                    }
+                    only_marginal = true;
+                }
+            } else if levels
+                || (!only_marginal && forms <= tol && !self.mark_marginal(js_bound(bounded), sc))
+            {
                 return js;
             }
             prev = bounded;
@@ -150,6 +168,37 @@ impl MixtureScorer {
             js = self.js_totals(&policy.levels[0], sc).0;
         }
         js
+    }
+
+    /// Marks in `sc.refine` the marginal sources not randomised and not light (`rqmc::marginal`)
+    /// but for those left marginal only by the lightest such targets, while the most those
+    /// targets' features can carry (½·w·ln 2 each: the share of E_m[H] where a target changes
+    /// π is at most about its weight under m times ln 2) adds up to at most `KEPT_MARGINAL`
+    /// of `bound`. Whether it marked any.
+    fn mark_marginal(&self, bound: f64, sc: &mut Scratch) -> bool {
+        let n2 = 2 * self.k;
+        sc.order.clear();
+        sc.order.extend((0..n2).filter(|&e| sc.marginal_t[e]));
+        sc.order.sort_by(|&a, &b| sc.w[a].total_cmp(&sc.w[b]));
+        let mut kept = 0.0;
+        let mut w_min = f64::INFINITY;
+        for &e in &sc.order {
+            kept += 0.5 * sc.w[e] * std::f64::consts::LN_2;
+            if kept > KEPT_MARGINAL * bound {
+                w_min = sc.w[e];
+                break;
+            }
+        }
+        sc.refine.clear();
+        sc.refine.resize(n2, false);
+        let mut any = false;
+        for c in 0..n2 {
+            if !sc.randomised[c] && !sc.light[c] && self.marginal(c, w_min, sc) {
+                sc.refine[c] = true;
+                any = true;
+            }
+        }
+        any
     }
 
     /// The randomised level over the sources not yet randomised: only the unresolved ones
@@ -171,5 +220,117 @@ impl MixtureScorer {
         sc.refine.clear();
         sc.refine.resize(2 * self.k, false);
         self.js_quadrature(quad, sc)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{JsMethod, MixtureScorer, Scratch};
+
+    /// A source of sd 1 in 3-D beside targets of sd `s_f` (f's second component, weight
+    /// `w_f1`) and `s_g` (g's second, weight `w_g1`), all means within a standard deviation
+    /// of each other but `far` (g's second moved 10 sd away).
+    fn frame(s_f: f64, w_f1: f64, s_g: f64, w_g1: f64, far: bool) -> (MixtureScorer, Scratch) {
+        let diag = |s: f64| vec![s * s, 0.0, 0.0, 0.0, s * s, 0.0, 0.0, 0.0, s * s];
+        let mix = MixtureScorer::new(
+            &[diag(1.0), diag(s_f)],
+            &[diag(1.0), diag(s_g)],
+            3,
+            JsMethod::default(),
+        )
+        .unwrap();
+        let g1 = if far { 10.0 } else { -0.3 };
+        let sc = Scratch {
+            w: vec![1.0 - w_f1, w_f1, 1.0 - w_g1, w_g1],
+            m: vec![0.0, 0.0, 0.0, 0.2, 0.1, 0.0, 0.1, 0.0, 0.0, g1, 0.2, 0.1],
+            randomised: vec![false; 4],
+            light: vec![false; 4],
+            ..Scratch::default()
+        };
+        (mix, sc)
+    }
+
+    #[test]
+    fn sources_are_resolved_marginal_or_unresolved_by_their_thinnest_target() {
+        // f's component of sd 0.5 leaves the broad sources marginal (0.4 ≤ 0.5 < 0.7), g's of
+        // sd 0.3 unresolved, one of sd 0.8 neither; a target out of reach or too light
+        // does not count.
+        // Per case: (unresolved, marginal) for f's broad source and for f's second.
+        let cases = [
+            ((0.5, 0.3, 0.8, 0.3, false), [(false, true), (false, false)]),
+            // g's component of sd 0.3 is 0.6 of f's second's sd: marginal there.
+            ((0.5, 0.3, 0.3, 0.3, false), [(true, false), (false, true)]),
+            ((0.5, 0.3, 0.3, 0.3, true), [(false, true), (false, false)]),
+            (
+                (0.8, 0.3, 0.9, 0.3, false),
+                [(false, false), (false, false)],
+            ),
+            (
+                (0.5, 1e-5, 0.9, 0.3, false),
+                [(false, false), (false, false)],
+            ),
+        ];
+        for ((s_f, w_f1, s_g, w_g1, far), want) in cases {
+            let (mix, mut sc) = frame(s_f, w_f1, s_g, w_g1, far);
+            mix.thinnest_targets(&mut sc);
+            for (c, (unresolved, marginal)) in want.into_iter().enumerate() {
+                let case = format!("source {c}, sd {s_f}/{s_g}, far {far}, w_f1 {w_f1}");
+                assert_eq!(mix.unresolved(c, &sc), unresolved, "{case}");
+                assert_eq!(mix.marginal(c, 0.0, &sc), marginal, "{case}");
+            }
+        }
+    }
+
+    #[test]
+    fn marginal_sources_are_refined_unless_their_targets_are_light() {
+        // The target of sd 0.5 carries weight 0.3: the broad sources and g's second (sd 0.9,
+        // to which it is 0.56 sd) are marked. At weight 3e-4 (½·w·ln 2 = 1.0e-4 nats, within
+        // 1/16 of the bound's floor 0.002) none is.
+        let (mix, mut sc) = frame(0.5, 0.3, 0.9, 0.3, false);
+        mix.thinnest_targets(&mut sc);
+        assert!(mix.mark_marginal(0.002, &mut sc));
+        assert_eq!(sc.refine, [true, false, true, true]);
+        let (mix, mut sc) = frame(0.5, 3e-4, 0.9, 0.3, false);
+        mix.thinnest_targets(&mut sc);
+        assert!(!mix.mark_marginal(0.002, &mut sc));
+        assert_eq!(sc.refine, [false; 4]);
+    }
+
+    #[test]
+    fn the_lightest_marginal_targets_are_left_out_in_order_of_weight() {
+        // Two broad sources 20 sd apart (f's first at 0, g's first at 20), targets of sd 0.5
+        // beside them: f's fourth (weight 2e-4) beside f's first, f's second and third (1e-4,
+        // 1.5e-4) beside g's first. Their most likely shares, ½·w·ln 2 = 3.5e-5, 5.2e-5,
+        // 6.9e-5, exceed 1/16 of the bound (1.25e-4 at 0.002) only with the third (2e-4):
+        // the source it leaves marginal is refined, the one that only the two lighter ones
+        // leave marginal is not.
+        let diag = |s: f64| vec![s * s, 0.0, 0.0, 0.0, s * s, 0.0, 0.0, 0.0, s * s];
+        let narrow = diag(0.5);
+        let mix = MixtureScorer::new(
+            &[diag(1.0), narrow.clone(), narrow.clone(), narrow],
+            &[diag(1.0), diag(1.0), diag(1.0), diag(1.0)],
+            3,
+            JsMethod::default(),
+        )
+        .unwrap();
+        let far = [50.0, 50.0, 50.0];
+        let mut m = vec![0.0, 0.0, 0.0, 20.2, 0.0, 0.0, 19.8, 0.1, 0.0, 0.2, 0.0, 0.0];
+        m.extend([20.0, 0.0, 0.0]);
+        for _ in 0..3 {
+            m.extend(far);
+        }
+        let mut sc = Scratch {
+            w: vec![0.5, 1e-4, 1.5e-4, 2e-4, 1.0, 0.0, 0.0, 0.0],
+            m,
+            randomised: vec![false; 8],
+            light: vec![false, false, false, false, false, true, true, true],
+            ..Scratch::default()
+        };
+        mix.thinnest_targets(&mut sc);
+        assert!(mix.mark_marginal(0.002, &mut sc));
+        assert_eq!(
+            sc.refine,
+            [true, false, false, false, false, false, false, false]
+        );
     }
 }

@@ -14,9 +14,9 @@
 //! the Sobol sequence, in blocks (`BLOCKS`) until the standard error of the scrambles' mean of
 //! their total, times `Z`, is within the tolerance (`rqmc_sources_body`). Each scramble's
 //! estimate is unbiased, so the spread of the scrambles estimates the error whatever the
-//! integrand's shape; a
-//! feature that none of n points per scramble hits carries at most about ½·w_c·ln 2 / n of
-//! the result, where it escapes the estimate. Sources so light that ½·w_c·ln 2 (the most a
+//! integrand's shape, except for a feature that no point hits: each source therefore takes
+//! points enough that a feature carrying the whole tolerance is hit with 99 % before the
+//! spread may stop it (`points_needed`). Sources so light that ½·w_c·ln 2 (the most a
 //! source can be off by: both the rule's value and the true one lie in [0, ½·w_c·ln 2]) fits
 //! into a quarter of the tolerance keep their tensor-rule value.
 
@@ -36,9 +36,20 @@ const BLOCKS: [usize; 6] = [16, 16, 32, 64, 128, 256];
 /// The error estimate of an unresolved source is `Z` standard errors of the scrambles' mean.
 const Z: f64 = 3.0;
 
+/// The most probability with which all the scrambles' points miss a feature of a source
+/// that carries the whole tolerance (`points_needed`).
+const MISS: f64 = 0.01;
+
 /// A target whose smallest standard deviation in a source's whitened frame is under this
 /// leaves the source unresolved by the tensor rules.
 pub(super) const RESOLVED: f64 = 0.4;
+
+/// A target between `RESOLVED` and this leaves the source *marginal*: from here up the
+/// 4-node rule is off by at most 0.055 of a feature's height, below it by up to 0.21 (the
+/// table of `docs/js-estimator.md`), and the two forms at the 4-node rule were seen to agree
+/// on values off by more than the bound (the OpenACC model's heavy sources), so a marginal
+/// source is settled only by the comparison of two levels, else by the randomised level.
+pub(super) const MARGINAL: f64 = 0.7;
 
 /// Targets lighter than this do not make a source unresolved: the part of E_m[H] where such
 /// a component changes π is at most about its weight times ln 2 (1.4e-5 nats).
@@ -110,17 +121,52 @@ impl MixtureScorer {
         v
     }
 
-    /// Whether source c's integrand has, this frame, a feature the tensor rules cannot resolve
-    /// (see the module doc).
-    pub(super) fn unresolved(&self, c: usize, sc: &Scratch) -> bool {
+    /// Per source c, into `sc.thinnest`, the smallest variance in c's whitened frame of the
+    /// frame's targets that shape c's integrand (weight ≥ `FEATURE_WEIGHT`, mean within
+    /// `COVER`) and thinner than `MARGINAL`, ∞ where none is: what `unresolved` and
+    /// `marginal` compare. Into
+    /// `sc.marginal_w[c]` the largest weight of those between `RESOLVED` and `MARGINAL`, and
+    /// into `sc.marginal_t[e]` whether target e is one of those for some source.
+    pub(super) fn thinnest_targets(&self, sc: &mut Scratch) {
         let n2 = 2 * self.k;
-        let r2 = RESOLVED * RESOLVED;
-        (0..n2).any(|e| {
-            e != c
-                && sc.w[e] >= FEATURE_WEIGHT
-                && self.finest[c * n2 + e] < r2
-                && self.mahalanobis2(c, e, &sc.m) < COVER
-        })
+        let (r2, m2) = (RESOLVED * RESOLVED, MARGINAL * MARGINAL);
+        sc.thinnest.clear();
+        sc.thinnest.resize(n2, f64::INFINITY);
+        sc.marginal_w.clear();
+        sc.marginal_w.resize(n2, 0.0);
+        sc.marginal_t.clear();
+        sc.marginal_t.resize(n2, false);
+        for c in 0..n2 {
+            for e in 0..n2 {
+                let v = self.finest[c * n2 + e];
+                if e == c
+                    || sc.w[e] < FEATURE_WEIGHT
+                    || v >= m2
+                    || self.mahalanobis2(c, e, &sc.m) >= COVER
+                {
+                    continue;
+                }
+                sc.thinnest[c] = sc.thinnest[c].min(v);
+                if v >= r2 {
+                    sc.marginal_w[c] = sc.marginal_w[c].max(sc.w[e]);
+                    sc.marginal_t[e] = true;
+                }
+            }
+        }
+    }
+
+    /// Whether source c's integrand has, this frame, a feature the tensor rules cannot resolve
+    /// (see the module doc; `sc.thinnest` filled).
+    pub(super) fn unresolved(&self, c: usize, sc: &Scratch) -> bool {
+        sc.thinnest[c] < RESOLVED * RESOLVED
+    }
+
+    /// Whether source c is resolved but only just, by a target of weight at least `w_min`
+    /// (between `RESOLVED` and `MARGINAL`): the tensor rules converge on it, but the two
+    /// forms at one rule can agree on a value off by more than the bound (`refine`).
+    pub(super) fn marginal(&self, c: usize, w_min: f64, sc: &Scratch) -> bool {
+        let w = sc.marginal_w[c];
+        sc.thinnest[c] >= RESOLVED * RESOLVED && w > 0.0 && w >= w_min
     }
 
     /// Marks in `sc.refine` the sources that the randomised level integrates now: those not
@@ -176,7 +222,11 @@ impl MixtureScorer {
         marked.clear();
         marked.extend((0..n2).filter(|&c| sc.refine[c]));
         for &c in &marked {
+            let need = points_needed(sc.w[c], tol);
             self.rqmc_block(rq, c, sc);
+            while sc.rq_state[c].n < need && sc.rq_state[c].blocks < BLOCKS.len() {
+                self.rqmc_block(rq, c, sc);
+            }
         }
         loop {
             let mut total = [0.0f64; SCRAMBLES];
@@ -250,6 +300,17 @@ pub(super) struct SourceRun {
     blocks: usize,
 }
 
+/// Points per scramble that a source of weight `w` takes before its spread may stop the
+/// level (tolerance `tol`, nats): a feature of its integrand that carries the whole tolerance
+/// has mass p ≥ tol / (½·w·ln 2) under the source (H ≤ ln 2), and all `SCRAMBLES` × n points
+/// miss it with probability (1 − p)^(8n) ≤ e^(−8np) ≤ `MISS`. A feature no point hits leaves
+/// the scrambles' spread small and the estimate short of it (seen: 16 and 32 points per
+/// scramble, 3 standard errors of 0.0009 nats, 0.0023 off).
+fn points_needed(w: f64, tol: f64) -> usize {
+    let p = tol / (0.5 * w * std::f64::consts::LN_2);
+    (MISS.ln().abs() / (SCRAMBLES as f64 * p)).ceil() as usize
+}
+
 /// The squared standard error of the mean of the scrambles' estimates `est`.
 fn spread2(est: &[f64; SCRAMBLES]) -> f64 {
     let mean = est.iter().sum::<f64>() / SCRAMBLES as f64;
@@ -258,4 +319,69 @@ fn spread2(est: &[f64; SCRAMBLES]) -> f64 {
 
 crate::simd::simd_builds! {
     fn rqmc_sources_in(m: &MixtureScorer, rq: &Rqmc, tol: f64, sc: &mut Scratch) -> () = MixtureScorer::rqmc_sources_body;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{BLOCKS, MISS, SCRAMBLES, points_needed};
+    use crate::intensity::{JsMethod, MixtureScorer, Scratch};
+
+    #[test]
+    fn randomised_sources_take_the_points_they_need_before_the_spread_stops_them() {
+        // A smooth integrand (f and g unit Gaussians 0.3 apart, f with a light second
+        // component): the scrambles' spread alone would stop at the first block. The heavy
+        // sources take the 200 points per scramble a feature worth the tolerance needs (the
+        // blocks to 256), the light one its first block.
+        let id = vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        let mix = MixtureScorer::new(
+            &[id.clone(), id.clone()],
+            &[id.clone(), id],
+            3,
+            JsMethod::default(),
+        )
+        .unwrap();
+        let mut sc = Scratch {
+            w: vec![0.99, 0.01, 1.0, 0.0],
+            m: vec![0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.3, 0.0, 0.0, 0.3, 0.0, 0.0],
+            ..Scratch::default()
+        };
+        mix.prepare_frame(&mut sc);
+        sc.refine = vec![true, true, true, false];
+        let rq = mix.layout_rqmc();
+        let tol = 0.001;
+        mix.rqmc_sources(&rq, tol, &mut sc);
+        for c in 0..3 {
+            let (n, need) = (sc.rq_state[c].n, points_needed(sc.w[c], tol));
+            assert!(
+                n >= need,
+                "source {c}: {n} points per scramble, needs {need}"
+            );
+        }
+        assert_eq!(sc.rq_state[0].n, 256);
+        assert_eq!(sc.rq_state[2].n, 256);
+        assert_eq!(sc.rq_state[1].n, BLOCKS[0]);
+    }
+
+    #[test]
+    fn points_needed_hit_a_feature_worth_the_tolerance() {
+        let ln2 = std::f64::consts::LN_2;
+        for (w, tol) in [(1.0, 0.001), (1.0, 0.0015), (0.25, 0.001), (0.003, 0.001)] {
+            let n = points_needed(w, tol);
+            // The lightest feature that carries tol, and the chance that every point misses it.
+            let p = tol / (0.5 * w * ln2);
+            let miss = |n: usize| (1.0 - p.min(1.0)).powi((SCRAMBLES * n) as i32);
+            assert!(
+                miss(n) <= MISS,
+                "w {w}, tol {tol}: {n} points miss with {}",
+                miss(n)
+            );
+            assert!(
+                n == 1 || miss(n - 1) > 0.9 * MISS,
+                "w {w}, tol {tol}: {n} is more than needed"
+            );
+        }
+        // A heavy source at the bound's floor: 200 points per scramble, within the blocks.
+        assert_eq!(points_needed(1.0, 0.001), 200);
+        assert!(points_needed(1.0, 0.001) <= BLOCKS.iter().sum::<usize>());
+    }
 }

@@ -94,6 +94,13 @@ pub struct Scratch {
     pub(super) rq_state: Vec<super::rqmc::SourceRun>,
     /// The sources the randomised level has integrated this frame (`rqmc`).
     pub(super) randomised: Vec<bool>,
+    /// Per source, the smallest variance of the targets that shape its integrand
+    /// (`rqmc::thinnest_targets`).
+    pub(super) thinnest: Vec<f64>,
+    /// Per source, the weight of the heaviest target that leaves it marginal; per target,
+    /// whether it leaves some source marginal (`rqmc::thinnest_targets`).
+    pub(super) marginal_w: Vec<f64>,
+    pub(super) marginal_t: Vec<bool>,
     pub(super) cost: Vec<f64>,
     pub(super) emd: ot::Emd,
     pub(super) samples: Vec<f64>,
