@@ -108,7 +108,6 @@ pub fn summarise(
             format!("{groups} row groups for {with_pairs} inputs with pairs"),
         ));
     }
-    let mut gt_cache: HashMap<String, Option<GroundTruth>> = HashMap::new();
     // The sidecar's influence is over the next 0.6 s: the scores estimate it only under a
     // model whose future window is that long.
     let horizon_matches =
@@ -123,6 +122,11 @@ pub fn summarise(
             scored: Vec::new(),
         };
         if part.read.pairs() > 0 {
+            // The ground truth of this input's sources only: a recording's sidecar in memory
+            // is ~40 B per vehicle and frame at 25 Hz (~110 MB for a 16-minute recording), so
+            // keeping every input's to the end of the scan grew with the dataset (8.9 GB peak
+            // for 60 generated recordings).
+            let mut gt_cache: HashMap<String, Option<GroundTruth>> = HashMap::new();
             let pairs = table.group(gi)?;
             let res = score_pairs(scorer, &pairs, &spec, model.dt_s, which, false, progress);
             for (p, s) in pairs.iter().zip(res) {
