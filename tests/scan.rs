@@ -554,3 +554,76 @@ fn review_ranks_pairs_and_flags_defects() {
         reviewed[0]["pair_id"]
     );
 }
+
+/// A scan with a model file reads and scores as one pipeline (input i + 1 read while input i is
+/// scored); a scan that fits reads every input first and scores them from the frame table. The
+/// same model gives the same outputs either way, to the byte.
+#[test]
+fn the_read_and_score_pipeline_gives_the_outputs_of_reading_first() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let synth = cf_scan::synth::SynthOptions {
+        recordings: 3,
+        minutes: 1.0,
+        seed: 17,
+        lanes: 3,
+        ..Default::default()
+    };
+    cf_scan::synth::generate(&data, &synth, |_| {}).unwrap();
+    let fitted = tmp.path().join("fitted");
+    let common_args = ["--fractions", "5,20", "--review", "2", "--quiet", "--out"];
+    let mut args = vec!["scan", data.to_str().unwrap(), "--components", "3"];
+    args.extend(["--n-init", "1"]);
+    args.extend(common_args);
+    args.push(fitted.to_str().unwrap());
+    let o = cf_scan(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let given = tmp.path().join("given");
+    let model = fitted.join("model.json");
+    let mut args = vec![
+        "scan",
+        data.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+    ];
+    args.extend(common_args);
+    args.push(given.to_str().unwrap());
+    let o = cf_scan(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let names = common::files(&fitted);
+    assert_eq!(names, common::files(&given));
+    assert!(names.iter().any(|n| n.starts_with("subsets")), "{names:?}");
+    for n in &names {
+        let n = n.to_str().unwrap();
+        match n {
+            "summary.json" => {
+                // Where the model came from and its EM trials differ, and the stages.
+                let strip = |d: &Path| {
+                    let mut s = common::summary(d);
+                    s.as_object_mut().unwrap().remove("model");
+                    s
+                };
+                assert_eq!(strip(&fitted), strip(&given));
+                let stages = |d: &Path| -> Vec<String> {
+                    let s: serde_json::Value =
+                        serde_json::from_slice(&std::fs::read(d.join(n)).unwrap()).unwrap();
+                    s["stages_seconds"]
+                        .as_object()
+                        .unwrap()
+                        .keys()
+                        .cloned()
+                        .collect()
+                };
+                assert_eq!(&stages(&fitted)[..3], ["pairs", "model", "score"]);
+                assert_eq!(&stages(&given)[..2], ["model", "read and score"]);
+            }
+            "review.rrd" => {}
+            _ => assert!(
+                std::fs::read(fitted.join(n)).unwrap() == std::fs::read(given.join(n)).unwrap(),
+                "{n} differs"
+            ),
+        }
+    }
+}

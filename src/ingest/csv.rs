@@ -128,7 +128,7 @@ impl CsvTable {
                 Field::new(name.as_str().into(), dt)
             })
             .collect();
-        check_line_lengths(path)?;
+        let bytes = read_checked(path)?;
         let mut opts = CsvReadOptions::default()
             .with_has_header(true)
             .with_schema(Some(Arc::new(schema)));
@@ -137,8 +137,8 @@ impl CsvTable {
         }
         // polars panics on some malformed numbers (found by the `pair_table` fuzz target).
         let df = crate::error::panic::catch_quietly(|| {
-            opts.try_into_reader_with_file_path(Some(path.to_path_buf()))
-                .and_then(|r| r.finish())
+            opts.into_reader_with_file_handle(std::io::Cursor::new(bytes))
+                .finish()
                 .map_err(|e| polars_message(&e))
         })
         .unwrap_or_else(|why| Err(format!("the CSV reader failed: {why}")))
@@ -251,16 +251,26 @@ fn polars_message(e: &polars::prelude::PolarsError) -> String {
 /// binary one) is refused before the file is parsed, which would hold it several times over.
 const MAX_LINE: usize = 16 << 20;
 
-/// Checks that no line of `path` is longer than [`MAX_LINE`], in one streaming pass.
-fn check_line_lengths(path: &Path) -> Result<()> {
+/// Reads `path` into memory, checking in the same pass that no line is longer than
+/// [`MAX_LINE`].
+///
+/// The parser gets these bytes rather than the path: polars would map the file into memory,
+/// and a file truncated while it is mapped and parsed (a log being rotated, an input rewritten
+/// during a scan, which reads one input ahead of the scoring) kills the process with SIGBUS.
+/// Read this way, a changed file is a short read, which the run's check of its inputs' sizes
+/// and times reports as an error naming it.
+fn read_checked(path: &Path) -> Result<Vec<u8>> {
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let size = file.metadata().map(|m| m.len() as usize).unwrap_or(0);
+    let mut out = Vec::with_capacity(size);
     let mut r = BufReader::with_capacity(1 << 20, file);
     let (mut line, mut len) = (1usize, 0usize);
     loop {
         let buf = r.fill_buf().map_err(|e| Error::io(path, e))?;
         if buf.is_empty() {
-            return Ok(());
+            return Ok(out);
         }
+        out.extend_from_slice(buf);
         let n = buf.len();
         let mut start = 0;
         while let Some(i) = buf[start..].iter().position(|&b| b == b'\n') {

@@ -6,10 +6,12 @@
 //! all. [`scan_part`], [`merge`] and [`write_outputs`] run the same stages over parts of the
 //! inputs (`docs/architecture.md`).
 //!
-//! Memory holds the largest input, about 190 MB that do not grow with the inputs, about 7 KB per
-//! input and 48 B per scored frame (README, "Memory"): pairs are written to `frames.parquet` one input (one row group) at a time while a
-//! reservoir keeps the training pairs, and later stages read the frame table back one row group
-//! at a time through its footer, parsed once.
+//! Memory holds the input being read and the one being consumed, about 190 MB that do not grow
+//! with the inputs, about 7 KB per input and 48 B per scored frame (README, "Memory"): pairs
+//! are written to `frames.parquet` one input (one row group) at a time while a reservoir keeps
+//! the training pairs, and later stages read the frame table back one row group at a time
+//! through its footer, parsed once. With a model file, reading and scoring are one pipeline
+//! ([`summarise_while_reading`]).
 
 pub mod findings;
 pub mod groundtruth;
@@ -36,7 +38,7 @@ use crate::sample::Per;
 use crate::{Error, Result};
 
 pub use findings::{Findings, sample, statistics, subset_specs};
-pub use partial::{Partial, Scored, merge, summarise};
+pub use partial::{Partial, Scored, merge, summarise, summarise_while_reading};
 pub use read::{BadInput, InputRead, Outcome, read_inputs};
 pub use score::score_pairs;
 pub use shard::{Shard, ShardReport, merge_histograms, merge_parts, scan_shard};
@@ -189,56 +191,70 @@ pub fn scan(
     let mut stages: Vec<(String, f64)> = Vec::new();
     let mut lap = |name: &str, t: Instant| stages.push((name.into(), t.elapsed().as_secs_f64()));
 
-    // Read: every input into the frame table, the training pairs into a reservoir.
-    let t = Instant::now();
     let resolved = resolve(inputs)?;
     let frames_path = dir.join("frames.parquet");
-    let mut reservoir = match &opts.model {
+    let indexed: Vec<(usize, &Input)> = resolved.inputs.iter().enumerate().collect();
+    let (part, model, trials, model_from, score_secs) = match &opts.model {
+        // The model is known before the first input: read and score as one pipeline.
+        ModelSource::File(_) => {
+            let t = Instant::now();
+            let (model, trials, model_from) =
+                obtain_model(&opts.model, None, inputs, opts, progress)?;
+            let scorer = model_scorer(&model, opts, &dir)?;
+            lap("model", t);
+            let t = Instant::now();
+            let part =
+                summarise_while_reading(&indexed, &frames_path, &model, &scorer, opts, progress)?;
+            let score_secs = t.elapsed().as_secs_f64();
+            let part = merge(vec![part])?;
+            check_some_pairs(part.inputs.iter().map(|i| &i.read))?;
+            lap("read and score", t);
+            (part, model, trials, model_from, score_secs)
+        }
+        // The model is fitted on a reservoir over all inputs: read them all first.
         ModelSource::Fit {
             spec,
             train_pairs,
             options,
             ..
-        } => Some(PairReservoir::new(
-            *train_pairs,
-            *spec,
-            1.0 / opts.ingest.extract.rate_hz,
-            options.seed,
-        )),
-        ModelSource::File(_) => None,
+        } => {
+            let t = Instant::now();
+            let mut reservoir = PairReservoir::new(
+                *train_pairs,
+                *spec,
+                1.0 / opts.ingest.extract.rate_hz,
+                options.seed,
+            );
+            let mut fw = FrameWriter::create(&frames_path)?;
+            let reads = read_inputs(
+                &indexed,
+                &opts.ingest,
+                BadInput::SkipFleetLogs,
+                progress,
+                |pairs| {
+                    pairs.iter().for_each(|p| reservoir.offer(p));
+                    fw.write(pairs)
+                },
+            )?;
+            fw.finish()?;
+            check_some_pairs(&reads)?;
+            lap("pairs", t);
+
+            let t = Instant::now();
+            let (model, trials, model_from) =
+                obtain_model(&opts.model, Some(reservoir), inputs, opts, progress)?;
+            let scorer = model_scorer(&model, opts, &dir)?;
+            lap("model", t);
+
+            // Score and summarise; one part, so the merge is the identity.
+            let t = Instant::now();
+            let part = summarise(reads, &frames_path, &model, &scorer, &opts.bins, progress)?;
+            let score_secs = t.elapsed().as_secs_f64();
+            let part = merge(vec![part])?;
+            lap("score", t);
+            (part, model, trials, model_from, score_secs)
+        }
     };
-    let mut fw = FrameWriter::create(&frames_path)?;
-    let indexed: Vec<(usize, &Input)> = resolved.inputs.iter().enumerate().collect();
-    let reads = read_inputs(
-        &indexed,
-        &opts.ingest,
-        BadInput::SkipFleetLogs,
-        progress,
-        |pairs| {
-            if let Some(r) = reservoir.as_mut() {
-                pairs.iter().for_each(|p| r.offer(p));
-            }
-            fw.write(pairs)
-        },
-    )?;
-    fw.finish()?;
-    check_some_pairs(&reads)?;
-    lap("pairs", t);
-
-    // Train (or load) the model.
-    let t = Instant::now();
-    let (model, trials, model_from) = obtain_model(&opts.model, reservoir, inputs, opts, progress)?;
-    model.check_rate(opts.ingest.extract.rate_hz)?;
-    let scorer = Scorer::for_model(&model, opts.js)
-        .map_err(|e| Error::input(dir.join("model.json"), e.to_string()))?;
-    lap("model", t);
-
-    // Score and summarise; one part, so the merge is the identity.
-    let t = Instant::now();
-    let part = summarise(reads, &frames_path, &model, &scorer, &opts.bins, progress)?;
-    let score_secs = t.elapsed().as_secs_f64();
-    let part = merge(vec![part])?;
-    lap("score", t);
     let run = summary::RunInfo {
         inputs,
         skipped: &resolved.skipped,
@@ -263,16 +279,7 @@ pub fn scan_part(
     progress: &dyn Progress,
 ) -> Result<Partial> {
     let scorer = Scorer::for_model(model, opts.js)?;
-    let mut fw = FrameWriter::create(frames)?;
-    let reads = read_inputs(
-        inputs,
-        &opts.ingest,
-        BadInput::SkipFleetLogs,
-        progress,
-        |p| fw.write(p),
-    )?;
-    fw.finish()?;
-    summarise(reads, frames, model, &scorer, &opts.bins, progress)
+    summarise_while_reading(inputs, frames, model, &scorer, opts, progress)
 }
 
 /// The stages after the merge, into `dir` (the staging directory of `out`): model, scores,
@@ -325,8 +332,16 @@ fn check_fractions(fractions: &[f64]) -> Result<()> {
     Ok(())
 }
 
+/// The model of a scan checked against the frame rate, and its scorer.
+fn model_scorer(model: &GmrModel, opts: &ScanOptions, dir: &Path) -> Result<Scorer> {
+    model.check_rate(opts.ingest.extract.rate_hz)?;
+    Scorer::for_model(model, opts.js)
+        .map_err(|e| Error::input(dir.join("model.json"), e.to_string()))
+}
+
 /// An error when no input gave a pair, listing the inputs that could not be read.
-fn check_some_pairs(reads: &[InputRead]) -> Result<()> {
+fn check_some_pairs<'a>(reads: impl IntoIterator<Item = &'a InputRead>) -> Result<()> {
+    let reads: Vec<&InputRead> = reads.into_iter().collect();
     if reads.iter().any(|r| r.pairs() > 0) {
         return Ok(());
     }

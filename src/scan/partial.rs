@@ -21,10 +21,14 @@ use crate::pairs::quality::{self, Flag};
 use crate::sample::has_next;
 use crate::{Error, Result};
 
+use crate::features::WindowSpec;
+use crate::ingest::Input;
+use crate::pairs::{FrameWriter, Pair};
+
 use super::groundtruth::{self, FrameTruth, GroundTruth};
-use super::read::{InputRead, Outcome};
+use super::read::{BadInput, InputRead, Outcome, read_inputs};
 use super::score::score_pairs;
-use super::{Progress, make_bins};
+use super::{Progress, Quiet, ScanOptions, make_bins};
 
 /// One scored pair.
 #[derive(Debug, Clone)]
@@ -92,13 +96,7 @@ pub fn summarise(
     bins: &super::BinOptions,
     progress: &dyn Progress,
 ) -> Result<Partial> {
-    let spec = model.spec();
-    let (js_bins, w2_bins) = make_bins(bins, model)?;
-    let mut hist = HistogramSet::new(vec![
-        ("js".into(), js_bins, "nats".into()),
-        ("w2".into(), w2_bins, "m/s²".into()),
-    ]);
-    let which = Which { js: true, w2: true };
+    let mut sum = Summariser::new(model, scorer, bins)?;
     let table = FrameTable::open(frames)?;
     let groups = table.groups();
     let with_pairs = reads.iter().filter(|r| r.pairs() > 0).count();
@@ -108,74 +106,162 @@ pub fn summarise(
             format!("{groups} row groups for {with_pairs} inputs with pairs"),
         ));
     }
-    // The sidecar's influence is over the next 0.6 s: the scores estimate it only under a
-    // model whose future window is that long.
-    let horizon_matches =
-        (spec.future as f64 * model.dt_s - crate::synth::sim::INFLUENCE_HORIZON_S).abs() < 1e-6;
     progress.start("score", reads.iter().map(|r| r.pairs() as u64).sum());
-    let mut gi = 0usize;
-    let mut inputs = Vec::with_capacity(reads.len());
-    for read in reads {
-        let mut part = InputPart {
-            read,
-            group: None,
-            scored: Vec::new(),
-        };
-        if part.read.pairs() > 0 {
-            // The ground truth of this input's sources only: a recording's sidecar in memory
-            // is ~40 B per vehicle and frame at 25 Hz (~110 MB for a 16-minute recording), so
-            // keeping every input's to the end of the scan grew with the dataset (8.9 GB peak
-            // for 60 generated recordings).
-            let mut gt_cache: HashMap<String, Option<GroundTruth>> = HashMap::new();
-            let pairs = table.group(gi)?;
-            let res = score_pairs(scorer, &pairs, &spec, model.dt_s, which, false, progress);
-            for (p, s) in pairs.iter().zip(res) {
-                hist.add_many(&p.source, &p.recording, &[&s.js, &s.w2]);
-                if !gt_cache.contains_key(&p.source) {
-                    // A sidecar that is there but unreadable is an error naming it, not a scan
-                    // silently without labels.
-                    let gt = groundtruth::sidecar(Path::new(&p.source))
-                        .map(|f| GroundTruth::read(&f))
-                        .transpose()?;
-                    gt_cache.insert(p.source.clone(), gt);
-                }
-                let truth = match gt_cache[&p.source].as_ref() {
-                    Some(gt) => s
-                        .sample
-                        .iter()
-                        .map(|&i| {
-                            let mut t = gt.frame(p, i, spec.future);
-                            if !horizon_matches {
-                                t.influence = f64::NAN;
-                            }
-                            t
-                        })
-                        .collect(),
-                    None => Vec::new(),
-                };
-                let eligible = s
-                    .sample
-                    .iter()
-                    .map(|&i| has_next(p, i, model.dt_s))
-                    .collect();
-                part.scored.push(Scored {
-                    scores: s,
-                    eligible,
-                    flags: quality::flags(p, &quality::Bounds::default()),
-                    truth,
-                });
-            }
-            part.group = Some((0, gi));
-            gi += 1;
-        }
-        inputs.push(part);
+    let mut scored = Vec::with_capacity(with_pairs);
+    for gi in 0..groups {
+        scored.push(sum.input(&table.group(gi)?, progress)?);
     }
     progress.finish();
-    Ok(Partial {
-        frame_tables: vec![frames.to_path_buf()],
+    Ok(sum.into_partial(reads, scored, frames))
+}
+
+/// Reads `inputs` (each with its index in the whole run's input list) into the frame table
+/// `frames` and scores them under `model` as they are read: the pipeline of a scan whose model
+/// is known before the first input (a model file, a shard), reading input i + 1 while input i
+/// is written and scored ([`read_inputs`]). The same partial as [`read_inputs`] into a frame
+/// table followed by [`summarise`].
+pub fn summarise_while_reading(
+    inputs: &[(usize, &Input)],
+    frames: &Path,
+    model: &GmrModel,
+    scorer: &Scorer,
+    opts: &ScanOptions,
+    progress: &dyn Progress,
+) -> Result<Partial> {
+    let mut sum = Summariser::new(model, scorer, &opts.bins)?;
+    let mut fw = FrameWriter::create(frames)?;
+    let mut scored = Vec::new();
+    let reads = read_inputs(
         inputs,
-        hist,
-    })
+        &opts.ingest,
+        BadInput::SkipFleetLogs,
+        progress,
+        |pairs| {
+            if pairs.is_empty() {
+                return Ok(());
+            }
+            fw.write(pairs)?;
+            scored.push(sum.input(pairs, &Quiet)?);
+            Ok(())
+        },
+    )?;
+    fw.finish()?;
+    Ok(sum.into_partial(reads, scored, frames))
+}
+
+/// The per-input part of the summarise stage: scores, eligibility, flags and ground truth of
+/// one input's pairs, and the histogram counts of all inputs so far.
+struct Summariser<'a> {
+    model: &'a GmrModel,
+    scorer: &'a Scorer,
+    spec: WindowSpec,
+    hist: HistogramSet,
+    /// The sidecar's influence is over the next 0.6 s: the scores estimate it only under a
+    /// model whose future window is that long.
+    horizon_matches: bool,
+}
+
+impl<'a> Summariser<'a> {
+    fn new(model: &'a GmrModel, scorer: &'a Scorer, bins: &super::BinOptions) -> Result<Self> {
+        let spec = model.spec();
+        let (js_bins, w2_bins) = make_bins(bins, model)?;
+        let hist = HistogramSet::new(vec![
+            ("js".into(), js_bins, "nats".into()),
+            ("w2".into(), w2_bins, "m/s²".into()),
+        ]);
+        let horizon_matches =
+            (spec.future as f64 * model.dt_s - crate::synth::sim::INFLUENCE_HORIZON_S).abs() < 1e-6;
+        Ok(Summariser {
+            model,
+            scorer,
+            spec,
+            hist,
+            horizon_matches,
+        })
+    }
+
+    /// Scores the pairs of one input (in frame-table order) and counts them.
+    fn input(&mut self, pairs: &[Pair], progress: &dyn Progress) -> Result<Vec<Scored>> {
+        let (model, spec) = (self.model, &self.spec);
+        let which = Which { js: true, w2: true };
+        // The ground truth of this input's sources only: a recording's sidecar in memory is
+        // ~40 B per vehicle and frame at 25 Hz (~110 MB for a 16-minute recording), so keeping
+        // every input's to the end of the scan grew with the dataset (8.9 GB peak for 60
+        // generated recordings).
+        let mut gt_cache: HashMap<String, Option<GroundTruth>> = HashMap::new();
+        let res = score_pairs(self.scorer, pairs, spec, model.dt_s, which, false, progress);
+        let mut out = Vec::with_capacity(pairs.len());
+        for (p, s) in pairs.iter().zip(res) {
+            self.hist.add_many(&p.source, &p.recording, &[&s.js, &s.w2]);
+            if !gt_cache.contains_key(&p.source) {
+                // A sidecar that is there but unreadable is an error naming it, not a scan
+                // silently without labels.
+                let gt = groundtruth::sidecar(Path::new(&p.source))
+                    .map(|f| GroundTruth::read(&f))
+                    .transpose()?;
+                gt_cache.insert(p.source.clone(), gt);
+            }
+            let truth = match gt_cache[&p.source].as_ref() {
+                Some(gt) => s
+                    .sample
+                    .iter()
+                    .map(|&i| {
+                        let mut t = gt.frame(p, i, spec.future);
+                        if !self.horizon_matches {
+                            t.influence = f64::NAN;
+                        }
+                        t
+                    })
+                    .collect(),
+                None => Vec::new(),
+            };
+            let eligible = s
+                .sample
+                .iter()
+                .map(|&i| has_next(p, i, model.dt_s))
+                .collect();
+            out.push(Scored {
+                scores: s,
+                eligible,
+                flags: quality::flags(p, &quality::Bounds::default()),
+                truth,
+            });
+        }
+        Ok(out)
+    }
+
+    /// The partial of `reads`, whose inputs with pairs are, in order, the row groups of
+    /// `frames` and were scored into `scored`.
+    fn into_partial(
+        self,
+        reads: Vec<InputRead>,
+        scored: Vec<Vec<Scored>>,
+        frames: &Path,
+    ) -> Partial {
+        let mut scored = scored.into_iter();
+        let mut gi = 0usize;
+        let inputs = reads
+            .into_iter()
+            .map(|read| {
+                let mut part = InputPart {
+                    read,
+                    group: None,
+                    scored: Vec::new(),
+                };
+                if part.read.pairs() > 0 {
+                    part.scored = scored.next().unwrap_or_default();
+                    part.group = Some((0, gi));
+                    gi += 1;
+                }
+                part
+            })
+            .collect();
+        Partial {
+            frame_tables: vec![frames.to_path_buf()],
+            inputs,
+            hist: self.hist,
+        }
+    }
 }
 
 /// Merges the partials of disjoint parts of one run (scored under one model with the same bin

@@ -1,5 +1,8 @@
-//! The read stage: inputs → pairs, one input at a time (memory holds one input, not a dataset),
-//! with the one rule for inputs that cannot be read.
+//! The read stage: inputs → pairs, one input at a time and one ahead of what consumes them
+//! (memory holds two inputs, not a dataset), with the one rule for inputs that cannot be read.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
 
 use crate::ingest::pair_table::ColumnCheck;
 use crate::ingest::{IngestOptions, Input, read_input};
@@ -56,6 +59,12 @@ impl InputRead {
 
 /// Reads `inputs` (each with its index in the whole run's input list) in order and hands each
 /// one's pairs to `sink`; returns what each input gave, in the same order.
+///
+/// Reading is one input ahead of the sink: a reader thread reads input i + 1 while `sink`
+/// handles input i on the calling thread (writes it, or scores it), and waits with it until
+/// the sink is done, so memory holds at most two inputs' pairs and one input's parse. The
+/// outcome does not depend on the timing: inputs reach the sink in order, and an error (of an
+/// input, or returned by the sink) stops the reading after the input in hand.
 pub fn read_inputs(
     inputs: &[(usize, &Input)],
     opts: &IngestOptions,
@@ -63,39 +72,74 @@ pub fn read_inputs(
     progress: &dyn Progress,
     mut sink: impl FnMut(&[Pair]) -> Result<()>,
 ) -> Result<Vec<InputRead>> {
-    let mut out = Vec::with_capacity(inputs.len());
     // Every input as it was when the run began: one that is removed, truncated or rewritten
     // before or while it is read is an error naming it, not a quietly shorter dataset.
     let stamps: Vec<_> = inputs.iter().map(|(_, i)| i.stamp()).collect();
+    let stop = AtomicBool::new(false);
     progress.start("pairs", inputs.len() as u64);
-    for (&(index, input), stamp) in inputs.iter().zip(&stamps) {
-        let path = input.path().display().to_string();
-        let read = read_input(input, opts).and_then(|r| match input.changed_since(stamp) {
-            Some(why) => Err(Error::input(input.path(), why)),
-            None => Ok(r),
-        });
-        let outcome = match read {
-            Ok(r) => {
-                sink(&r.pairs)?;
-                Outcome::Read {
-                    summary: r.summary,
-                    checks: r.checks,
-                    pairs: r.pairs.len(),
-                    rows: r.pairs.iter().map(|p| p.samples.len()).sum(),
+    let out = std::thread::scope(|scope| {
+        // Rendezvous: the reader hands over an input only when the sink asks for the next.
+        let (tx, rx) = mpsc::sync_channel(0);
+        let stop = &stop;
+        let stamps = &stamps;
+        let reader = std::thread::Builder::new()
+            .name("cf-scan-read".into())
+            .spawn_scoped(scope, move || {
+                for (&(_, input), stamp) in inputs.iter().zip(stamps) {
+                    if stop.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    let read =
+                        read_input(input, opts).and_then(|r| match input.changed_since(stamp) {
+                            Some(why) => Err(Error::input(input.path(), why)),
+                            None => Ok(r),
+                        });
+                    if tx.send(read).is_err() {
+                        return;
+                    }
                 }
+            })
+            .map_err(|e| Error::Data(format!("cannot start the reader thread: {e}")))?;
+        let res = (|| {
+            let mut out = Vec::with_capacity(inputs.len());
+            for &(index, input) in inputs {
+                let path = input.path().display().to_string();
+                let Ok(read) = rx.recv() else {
+                    // The reader ended early: it panicked (the scope passes the panic on).
+                    break;
+                };
+                let outcome = match read {
+                    Ok(r) => {
+                        sink(&r.pairs)?;
+                        Outcome::Read {
+                            summary: r.summary,
+                            checks: r.checks,
+                            pairs: r.pairs.len(),
+                            rows: r.pairs.iter().map(|p| p.samples.len()).sum(),
+                        }
+                    }
+                    Err(e) if bad == BadInput::SkipFleetLogs && matches!(input, Input::Mcap(_)) => {
+                        Outcome::Failed(e.to_string())
+                    }
+                    Err(e) => return Err(e),
+                };
+                out.push(InputRead {
+                    index,
+                    path,
+                    outcome,
+                });
+                progress.inc(1);
             }
-            Err(e) if bad == BadInput::SkipFleetLogs && matches!(input, Input::Mcap(_)) => {
-                Outcome::Failed(e.to_string())
-            }
-            Err(e) => return Err(e),
-        };
-        out.push(InputRead {
-            index,
-            path,
-            outcome,
-        });
-        progress.inc(1);
-    }
+            Ok(out)
+        })();
+        // Stop the reader after the input in hand (dropping the receiver ends a waiting send).
+        stop.store(true, Ordering::Relaxed);
+        drop(rx);
+        if let Err(panic) = reader.join() {
+            std::panic::resume_unwind(panic);
+        }
+        res
+    })?;
     progress.finish();
     Ok(out)
 }
