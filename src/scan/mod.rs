@@ -203,9 +203,8 @@ pub fn scan(
             let scorer = model_scorer(&model, opts, &dir)?;
             lap("model", t);
             let t = Instant::now();
-            let part =
+            let (part, score_secs) =
                 summarise_while_reading(&indexed, &frames_path, &model, &scorer, opts, progress)?;
-            let score_secs = t.elapsed().as_secs_f64();
             let part = merge(vec![part])?;
             check_some_pairs(part.inputs.iter().map(|i| &i.read))?;
             lap("read and score", t);
@@ -279,7 +278,7 @@ pub fn scan_part(
     progress: &dyn Progress,
 ) -> Result<Partial> {
     let scorer = Scorer::for_model(model, opts.js)?;
-    summarise_while_reading(inputs, frames, model, &scorer, opts, progress)
+    Ok(summarise_while_reading(inputs, frames, model, &scorer, opts, progress)?.0)
 }
 
 /// The stages after the merge, into `dir` (the staging directory of `out`): model, scores,

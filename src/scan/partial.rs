@@ -9,8 +9,8 @@
 //! one run over all of them: every later figure is computed from the merged partial in the same
 //! order as in a single run.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use crate::histogram::HistogramSet;
 use crate::intensity::table::PairScores;
@@ -112,14 +112,15 @@ pub fn summarise(
         scored.push(sum.input(&table.group(gi)?, progress)?);
     }
     progress.finish();
-    Ok(sum.into_partial(reads, scored, frames))
+    sum.into_partial(reads, scored, frames)
 }
 
 /// Reads `inputs` (each with its index in the whole run's input list) into the frame table
 /// `frames` and scores them under `model` as they are read: the pipeline of a scan whose model
 /// is known before the first input (a model file, a shard), reading input i + 1 while input i
 /// is written and scored ([`read_inputs`]). The same partial as [`read_inputs`] into a frame
-/// table followed by [`summarise`].
+/// table followed by [`summarise`]; and the seconds spent scoring (in the sink, beside the
+/// reading of the next input).
 pub fn summarise_while_reading(
     inputs: &[(usize, &Input)],
     frames: &Path,
@@ -127,10 +128,11 @@ pub fn summarise_while_reading(
     scorer: &Scorer,
     opts: &ScanOptions,
     progress: &dyn Progress,
-) -> Result<Partial> {
+) -> Result<(Partial, f64)> {
     let mut sum = Summariser::new(model, scorer, &opts.bins)?;
     let mut fw = FrameWriter::create(frames)?;
     let mut scored = Vec::new();
+    let mut secs = 0.0;
     let reads = read_inputs(
         inputs,
         &opts.ingest,
@@ -141,12 +143,14 @@ pub fn summarise_while_reading(
                 return Ok(());
             }
             fw.write(pairs)?;
+            let t = Instant::now();
             scored.push(sum.input(pairs, &Quiet)?);
+            secs += t.elapsed().as_secs_f64();
             Ok(())
         },
     )?;
     fw.finish()?;
-    Ok(sum.into_partial(reads, scored, frames))
+    Ok((sum.into_partial(reads, scored, frames)?, secs))
 }
 
 /// The per-input part of the summarise stage: scores, eligibility, flags and ground truth of
@@ -184,24 +188,27 @@ impl<'a> Summariser<'a> {
     fn input(&mut self, pairs: &[Pair], progress: &dyn Progress) -> Result<Vec<Scored>> {
         let (model, spec) = (self.model, &self.spec);
         let which = Which { js: true, w2: true };
-        // The ground truth of this input's sources only: a recording's sidecar in memory is
-        // ~40 B per vehicle and frame at 25 Hz (~110 MB for a 16-minute recording), so keeping
-        // every input's to the end of the scan grew with the dataset (8.9 GB peak for 60
-        // generated recordings).
-        let mut gt_cache: HashMap<String, Option<GroundTruth>> = HashMap::new();
+        // The ground truth of the current source only (pairs come grouped by source): a
+        // recording's sidecar in memory is ~40 B per vehicle and frame at 25 Hz (~110 MB for a
+        // 16-minute recording), so keeping every source's to the end of the scan grew with the
+        // dataset (8.9 GB peak for 60 generated recordings), and one input (a frame table) can
+        // hold many sources.
+        let mut gt: Option<(&str, Option<GroundTruth>)> = None;
         let res = score_pairs(self.scorer, pairs, spec, model.dt_s, which, false, progress);
         let mut out = Vec::with_capacity(pairs.len());
         for (p, s) in pairs.iter().zip(res) {
             self.hist.add_many(&p.source, &p.recording, &[&s.js, &s.w2]);
-            if !gt_cache.contains_key(&p.source) {
+            if gt.as_ref().is_none_or(|(src, _)| *src != p.source) {
+                // The last source's sidecar leaves memory before the next one is read.
+                drop(gt.take());
                 // A sidecar that is there but unreadable is an error naming it, not a scan
                 // silently without labels.
-                let gt = groundtruth::sidecar(Path::new(&p.source))
+                let read = groundtruth::sidecar(Path::new(&p.source))
                     .map(|f| GroundTruth::read(&f))
                     .transpose()?;
-                gt_cache.insert(p.source.clone(), gt);
+                gt = Some((p.source.as_str(), read));
             }
-            let truth = match gt_cache[&p.source].as_ref() {
+            let truth = match gt.as_ref().and_then(|(_, g)| g.as_ref()) {
                 Some(gt) => s
                     .sample
                     .iter()
@@ -237,7 +244,23 @@ impl<'a> Summariser<'a> {
         reads: Vec<InputRead>,
         scored: Vec<Vec<Scored>>,
         frames: &Path,
-    ) -> Partial {
+    ) -> Result<Partial> {
+        let with_pairs = reads.iter().filter(|r| r.pairs() > 0).count();
+        if scored.len() != with_pairs
+            || reads
+                .iter()
+                .filter(|r| r.pairs() > 0)
+                .zip(&scored)
+                .any(|(r, s)| r.pairs() != s.len())
+        {
+            return Err(Error::input(
+                frames,
+                format!(
+                    "{} scored inputs for {with_pairs} inputs with pairs, or their pair counts differ",
+                    scored.len()
+                ),
+            ));
+        }
         let mut scored = scored.into_iter();
         let mut gi = 0usize;
         let inputs = reads
@@ -256,11 +279,11 @@ impl<'a> Summariser<'a> {
                 part
             })
             .collect();
-        Partial {
+        Ok(Partial {
             frame_tables: vec![frames.to_path_buf()],
             inputs,
             hist: self.hist,
-        }
+        })
     }
 }
 

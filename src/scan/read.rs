@@ -5,7 +5,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 
 use crate::ingest::pair_table::ColumnCheck;
-use crate::ingest::{IngestOptions, Input, read_input};
+use crate::ingest::{IngestOptions, Input, InputResult, Stamp, read_input};
 use crate::pairs::{Pair, SourceSummary};
 use crate::{Error, Result};
 
@@ -84,16 +84,14 @@ pub fn read_inputs(
         let stamps = &stamps;
         let reader = std::thread::Builder::new()
             .name("cf-scan-read".into())
+            // The main thread's stack: the readers' recursion is bounded, but not by 2 MiB.
+            .stack_size(8 << 20)
             .spawn_scoped(scope, move || {
                 for (&(_, input), stamp) in inputs.iter().zip(stamps) {
                     if stop.load(Ordering::Relaxed) {
                         return;
                     }
-                    let read =
-                        read_input(input, opts).and_then(|r| match input.changed_since(stamp) {
-                            Some(why) => Err(Error::input(input.path(), why)),
-                            None => Ok(r),
-                        });
+                    let read = unchanged(input, stamp, read_input(input, opts));
                     if tx.send(read).is_err() {
                         return;
                     }
@@ -102,12 +100,16 @@ pub fn read_inputs(
             .map_err(|e| Error::Data(format!("cannot start the reader thread: {e}")))?;
         let res = (|| {
             let mut out = Vec::with_capacity(inputs.len());
-            for &(index, input) in inputs {
+            for (&(index, input), stamp) in inputs.iter().zip(stamps) {
                 let path = input.path().display().to_string();
                 let Ok(read) = rx.recv() else {
                     // The reader ended early: it panicked (the scope passes the panic on).
                     break;
                 };
+                // Again as the input is handed on: the reader is one input ahead, so an input
+                // changed after the one before it was consumed may have been read and checked
+                // before the change.
+                let read = unchanged(input, stamp, read);
                 let outcome = match read {
                     Ok(r) => {
                         sink(&r.pairs)?;
@@ -142,4 +144,13 @@ pub fn read_inputs(
     })?;
     progress.finish();
     Ok(out)
+}
+
+/// `read`, or the error that `input` changed since `stamp` (also where the read failed: a
+/// file truncated mid-line fails to parse, and the change is the better message).
+fn unchanged(input: &Input, stamp: &Stamp, read: Result<InputResult>) -> Result<InputResult> {
+    match input.changed_since(stamp) {
+        Some(why) => Err(Error::input(input.path(), why)),
+        None => read,
+    }
 }
