@@ -29,6 +29,24 @@ pub(super) const LIGHT_SHARE: f64 = 0.0625;
 /// kept, so that neither density is left empty.
 const PRUNE: f64 = 30.0;
 
+/// Sorts the sources in `order` by weight (lightest first, ties in their order) and returns
+/// how many of the lightest fit in `budget` (nats): the most possible error of a source left
+/// to a cruder value is taken as `share`·w·ln 2, and the count ends at the first source whose
+/// running total exceeds the budget. The one rule of the light sources (`light_sources`), the
+/// randomised level's kept sources (`rqmc::mark_randomised`) and the marginal targets left
+/// out (`refine::mark_marginal`).
+pub(super) fn lightest_within(order: &mut [usize], w: &[f64], share: f64, budget: f64) -> usize {
+    order.sort_by(|&a, &b| w[a].total_cmp(&w[b]));
+    let mut spent = 0.0;
+    for (i, &c) in order.iter().enumerate() {
+        spent += share * w[c] * std::f64::consts::LN_2;
+        if spent > budget {
+            return i;
+        }
+    }
+    order.len()
+}
+
 impl MixtureScorer {
     /// Resets the per-frame state of the levels: the targets' log weight + log normaliser and
     /// the sources' sums.
@@ -50,18 +68,14 @@ impl MixtureScorer {
     /// nats, within the adaptive budget).
     fn light_sources(&self, sc: &mut Scratch) {
         let n2 = 2 * self.k;
-        let budget = self.refinement.light_budget;
         sc.light.clear();
         sc.light.resize(n2, false);
         sc.order.clear();
         sc.order.extend(0..n2);
-        sc.order.sort_by(|&a, &b| sc.w[a].total_cmp(&sc.w[b]));
-        let mut spent = 0.0;
-        for &c in &sc.order {
-            spent += 0.25 * sc.w[c] * std::f64::consts::LN_2;
-            if spent > budget && sc.w[c] >= SKIP_SOURCE {
-                break;
-            }
+        let fit = lightest_within(&mut sc.order, &sc.w, 0.25, self.refinement.light_budget);
+        // Sorted by weight, the sources under SKIP_SOURCE come first.
+        let skipped = sc.w[..n2].iter().filter(|&&w| w < SKIP_SOURCE).count();
+        for &c in &sc.order[..fit.max(skipped)] {
             sc.light[c] = true;
         }
     }

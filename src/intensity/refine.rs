@@ -6,7 +6,7 @@
 
 use super::audit::js_bound;
 use super::mixture::MixtureScorer;
-use super::quadrature::LIGHT_SHARE;
+use super::quadrature::{LIGHT_SHARE, lightest_within};
 use super::rqmc::Rqmc;
 use super::rules::{MAX_FUTURE, MAX_NODES, MAX_POINTS, Quad, Rule};
 use super::scorer::{JsMethod, Scratch};
@@ -179,16 +179,8 @@ impl MixtureScorer {
         let n2 = 2 * self.k;
         sc.order.clear();
         sc.order.extend((0..n2).filter(|&e| sc.marginal_t[e]));
-        sc.order.sort_by(|&a, &b| sc.w[a].total_cmp(&sc.w[b]));
-        let mut kept = 0.0;
-        let mut w_min = f64::INFINITY;
-        for &e in &sc.order {
-            kept += 0.5 * sc.w[e] * std::f64::consts::LN_2;
-            if kept > KEPT_MARGINAL * bound {
-                w_min = sc.w[e];
-                break;
-            }
-        }
+        let kept = lightest_within(&mut sc.order, &sc.w, 0.5, KEPT_MARGINAL * bound);
+        let w_min = sc.order.get(kept).map_or(f64::INFINITY, |&e| sc.w[e]);
         sc.refine.clear();
         sc.refine.resize(n2, false);
         let mut any = false;
@@ -226,19 +218,27 @@ impl MixtureScorer {
 #[cfg(test)]
 mod tests {
     use super::super::{JsMethod, MixtureScorer, Scratch};
+    use super::js_bound;
 
     /// A source of sd 1 in 3-D beside targets of sd `s_f` (f's second component, weight
     /// `w_f1`) and `s_g` (g's second, weight `w_g1`), all means within a standard deviation
     /// of each other but `far` (g's second moved 10 sd away).
     fn frame(s_f: f64, w_f1: f64, s_g: f64, w_g1: f64, far: bool) -> (MixtureScorer, Scratch) {
+        frame_by(JsMethod::default(), s_f, w_f1, s_g, w_g1, far)
+    }
+
+    /// [`frame`] under the estimator `js`.
+    fn frame_by(
+        js: JsMethod,
+        s_f: f64,
+        w_f1: f64,
+        s_g: f64,
+        w_g1: f64,
+        far: bool,
+    ) -> (MixtureScorer, Scratch) {
         let diag = |s: f64| vec![s * s, 0.0, 0.0, 0.0, s * s, 0.0, 0.0, 0.0, s * s];
-        let mix = MixtureScorer::new(
-            &[diag(1.0), diag(s_f)],
-            &[diag(1.0), diag(s_g)],
-            3,
-            JsMethod::default(),
-        )
-        .unwrap();
+        let mix =
+            MixtureScorer::new(&[diag(1.0), diag(s_f)], &[diag(1.0), diag(s_g)], 3, js).unwrap();
         let g1 = if far { 10.0 } else { -0.3 };
         let sc = Scratch {
             w: vec![1.0 - w_f1, w_f1, 1.0 - w_g1, w_g1],
@@ -294,6 +294,43 @@ mod tests {
         mix.thinnest_targets(&mut sc);
         assert!(!mix.mark_marginal(0.002, &mut sc));
         assert_eq!(sc.refine, [false; 4]);
+    }
+
+    #[test]
+    fn marginal_sources_take_the_finer_rule_where_the_forms_agree() {
+        // Frames of `frame` whose broad sources and g's second are marginal (f's second of sd
+        // 0.5, to which g's second of sd 0.9 or 1.2 is 0.56 or 0.42 sd). Per frame the path
+        // the policy takes, as it leaves `sc`: the sources the last tensor level integrated,
+        // and whether the randomised level took them all.
+        let cases = [
+            // The forms agree at the first level; the 6-node rule on the marginal sources
+            // only, which agrees with the first level: settled.
+            ((0.5, 0.01, 0.9, 0.3), [true, false, true, true], false),
+            // The forms disagree: the 6-node rule on every source, the levels agree.
+            ((0.5, 0.05, 1.2, 0.3), [true; 4], false),
+            // Heavy thin features (the 4-, 6- and 16-node rules give 0.0119, 0.0144 and
+            // 0.0192): the levels never agree, every source is randomised.
+            ((0.5, 0.3, 0.9, 0.3), [false; 4], true),
+        ];
+        for ((s_f, w_f1, s_g, w_g1), refined, randomised) in cases {
+            let case = format!("sd {s_f}/{s_g}, weights {w_f1}/{w_g1}");
+            let (mix, mut sc) = frame(s_f, w_f1, s_g, w_g1, false);
+            let js = mix.js_refined(&mut sc);
+            assert_eq!(sc.randomised, [randomised; 4], "{case}");
+            if !randomised {
+                assert_eq!(sc.refine, refined, "{case}");
+            }
+            let plain = JsMethod::Quadrature {
+                nodes: 16,
+                adaptive: false,
+            };
+            let (mix, mut sc) = frame_by(plain, s_f, w_f1, s_g, w_g1, false);
+            let reference = mix.js_refined(&mut sc);
+            assert!(
+                (js - reference).abs() <= 0.5 * js_bound(reference),
+                "{case}: {js} against {reference}"
+            );
+        }
     }
 
     #[test]

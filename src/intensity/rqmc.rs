@@ -21,6 +21,7 @@
 //! into a quarter of the tolerance keep their tensor-rule value.
 
 use super::mixture::MixtureScorer;
+use super::quadrature::lightest_within;
 use super::rules::Quad;
 use super::scorer::Scratch;
 use crate::intensity::gauss::sobol_normal;
@@ -188,17 +189,11 @@ impl MixtureScorer {
                 sc.order.push(c);
             }
         }
-        sc.order.sort_by(|&a, &b| sc.w[a].total_cmp(&sc.w[b]));
-        let mut kept = 0.0;
-        let mut any = false;
-        for &c in &sc.order {
-            kept += 0.5 * sc.w[c] * std::f64::consts::LN_2;
-            if kept > 0.25 * tol {
-                sc.refine[c] = true;
-                any = true;
-            }
+        let kept = lightest_within(&mut sc.order, &sc.w, 0.5, 0.25 * tol);
+        for &c in &sc.order[kept..] {
+            sc.refine[c] = true;
         }
-        any
+        kept < sc.order.len()
     }
 
     /// The shares ½·w_c·E_c[H] and ½·w_c·E_c[log own/m] of the sources marked in `sc.refine`
