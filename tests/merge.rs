@@ -21,15 +21,7 @@ use cf_scan::scan::{
 #[test]
 fn merged_partials_give_the_single_scan() {
     let tmp = tempfile::tempdir().unwrap();
-    let data = tmp.path().join("data");
-    let synth = cf_scan::synth::SynthOptions {
-        recordings: 3,
-        minutes: 1.0,
-        seed: 11,
-        lanes: 3,
-        ..Default::default()
-    };
-    cf_scan::synth::generate(&data, &synth, |_| {}).unwrap();
+    let data = common::synth_recordings(tmp.path(), 3, 1.0, 11);
     let model_path = tmp.path().join("model.json");
     common::fit_small_model(&data, &model_path, 3);
     let model = GmrModel::read(&model_path).unwrap();

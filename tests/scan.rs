@@ -561,15 +561,7 @@ fn review_ranks_pairs_and_flags_defects() {
 #[test]
 fn the_read_and_score_pipeline_gives_the_outputs_of_reading_first() {
     let tmp = tempfile::tempdir().unwrap();
-    let data = tmp.path().join("data");
-    let synth = cf_scan::synth::SynthOptions {
-        recordings: 3,
-        minutes: 1.0,
-        seed: 17,
-        lanes: 3,
-        ..Default::default()
-    };
-    cf_scan::synth::generate(&data, &synth, |_| {}).unwrap();
+    let data = common::synth_recordings(tmp.path(), 3, 1.0, 17);
     let fitted = tmp.path().join("fitted");
     let common_args = ["--fractions", "5,20", "--review", "2", "--quiet", "--out"];
     let mut args = vec!["scan", data.to_str().unwrap(), "--components", "3"];

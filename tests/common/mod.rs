@@ -14,9 +14,14 @@ pub fn cf_scan(args: &[&str]) -> Output {
 
 /// A small synthetic highD directory (one recording of `minutes`), generated once per call.
 pub fn synth_dir(dir: &Path, minutes: f64, seed: u64) -> PathBuf {
+    synth_recordings(dir, 1, minutes, seed)
+}
+
+/// `dir/data`: `recordings` synthetic highD recordings of `minutes` each, three lanes.
+pub fn synth_recordings(dir: &Path, recordings: usize, minutes: f64, seed: u64) -> PathBuf {
     let data = dir.join("data");
     let opts = cf_scan::synth::SynthOptions {
-        recordings: 1,
+        recordings,
         minutes,
         seed,
         lanes: 3,
