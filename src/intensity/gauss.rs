@@ -68,22 +68,76 @@ pub fn sobol_normal(n: usize, dim: usize, seed: u32) -> Vec<f64> {
     out
 }
 
-/// The standard normal quantile Φ⁻¹(u) for u in (0, 1), by bisection on Φ(z) = ½ erfc(−z/√2)
-/// (libm's erfc, accurate to an ulp in the tails). Written here because it runs only when a
-/// model's nodes are laid out (a few thousand values), where 64 bisection steps cost nothing
-/// and need no starting guess; no crate in the build offers it.
+/// The standard normal quantile Φ⁻¹(u) for u in (0, 1): Acklam's rational approximation
+/// (relative error below 1.2e-9) polished by one Halley step on Φ(z) = ½ erfc(−z/√2) (libm's
+/// erfc, accurate to an ulp in the tails), which leaves it within a few ulp of the true
+/// quantile (the step is cubically convergent). Written here because no crate in the build
+/// offers it; it runs when a model's nodes are laid out (some 12,000 values per scorer), where
+/// the bisection it replaced (64 erfc per value) was 5 % of a `cf-scan score` run on 11,000
+/// frames.
 pub fn normal_quantile(u: f64) -> f64 {
-    let phi = |z: f64| 0.5 * libm::erfc(-z * std::f64::consts::FRAC_1_SQRT_2);
-    let (mut lo, mut hi) = (-40.0f64, 40.0f64);
-    for _ in 0..64 {
-        let mid = 0.5 * (lo + hi);
-        if phi(mid) < u {
-            lo = mid;
+    const A: [f64; 6] = [
+        -3.969_683_028_665_376e1,
+        2.209_460_984_245_205e2,
+        -2.759_285_104_469_687e2,
+        1.383_577_518_672_690e2,
+        -3.066_479_806_614_716e1,
+        2.506_628_277_459_239,
+    ];
+    const B: [f64; 5] = [
+        -5.447_609_879_822_406e1,
+        1.615_858_368_580_409e2,
+        -1.556_989_798_598_866e2,
+        6.680_131_188_771_972e1,
+        -1.328_068_155_288_572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784_894_002_430_293e-3,
+        -3.223_964_580_411_365e-1,
+        -2.400_758_277_161_838,
+        -2.549_732_539_343_734,
+        4.374_664_141_464_968,
+        2.938_163_982_698_783,
+    ];
+    const D: [f64; 4] = [
+        7.784_695_709_041_462e-3,
+        3.224_671_290_700_398e-1,
+        2.445_134_137_142_996,
+        3.754_408_661_907_416,
+    ];
+    const LOW: f64 = 0.024_25;
+    if !(u > 0.0 && u < 1.0) {
+        return if u == 0.0 {
+            f64::NEG_INFINITY
+        } else if u == 1.0 {
+            f64::INFINITY
         } else {
-            hi = mid;
-        }
+            f64::NAN
+        };
     }
-    0.5 * (lo + hi)
+    let poly = |c: &[f64], x: f64| c.iter().fold(0.0, |acc, &k| acc * x + k);
+    let tail = |p: f64| {
+        let q = (-2.0 * p.ln()).sqrt();
+        poly(&C, q) / (poly(&D, q) * q + 1.0)
+    };
+    let z = if u < LOW {
+        tail(u)
+    } else if u > 1.0 - LOW {
+        -tail(1.0 - u)
+    } else {
+        let q = u - 0.5;
+        let r = q * q;
+        poly(&A, r) * q / (poly(&B, r) * r + 1.0)
+    };
+    // Halley: e = Φ(z) − u, t = e / φ(z); z − t / (1 + z·t/2). For z > 0 as (1 − u) − Φ(−z),
+    // where Φ(z) itself would round towards 1.
+    let e = if z > 0.0 {
+        (1.0 - u) - 0.5 * libm::erfc(z * std::f64::consts::FRAC_1_SQRT_2)
+    } else {
+        0.5 * libm::erfc(-z * std::f64::consts::FRAC_1_SQRT_2) - u
+    };
+    let t = e * (2.0 * std::f64::consts::PI).sqrt() * (0.5 * z * z).exp();
+    z - t / (1.0 + 0.5 * z * t)
 }
 
 #[cfg(test)]
@@ -127,6 +181,42 @@ mod tests {
                 "{u}: {got} against {z}"
             );
         }
+    }
+
+    #[test]
+    fn normal_quantile_agrees_with_bisection_on_erfc() {
+        // The bisection it replaced (64 steps on ½ erfc(−z/√2)) as the reference on the lower
+        // half of the grid the Sobol points use (cell centres of 2^-24); the upper half by
+        // symmetry, Φ⁻¹(u) = −Φ⁻¹(1 − u) (1 − u exact on the grid), where the bisection
+        // itself is off by up to 1e-9: Φ rounds near 1.
+        let bisect = |u: f64| {
+            let phi = |z: f64| 0.5 * libm::erfc(-z * std::f64::consts::FRAC_1_SQRT_2);
+            let (mut lo, mut hi) = (-40.0f64, 40.0f64);
+            for _ in 0..64 {
+                let mid = 0.5 * (lo + hi);
+                if phi(mid) < u {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            0.5 * (lo + hi)
+        };
+        let cell = 1.0 / (1u64 << 24) as f64;
+        let mut worst = 0.0f64;
+        for k in (0..1u64 << 24)
+            .step_by(4099)
+            .chain([0, 1, 2, (1 << 24) - 2, (1 << 24) - 1])
+        {
+            let u = k as f64 * cell + 0.5 * cell;
+            let want = if u < 0.5 { bisect(u) } else { -bisect(1.0 - u) };
+            let got = normal_quantile(u);
+            worst = worst.max((got - want).abs() / (1.0 + want.abs()));
+        }
+        assert!(worst < 1e-14, "{worst}");
+        assert_eq!(normal_quantile(0.5), 0.0);
+        assert_eq!(normal_quantile(0.0), f64::NEG_INFINITY);
+        assert!(normal_quantile(1.5).is_nan());
     }
 
     #[test]
