@@ -29,6 +29,9 @@ pub struct MixtureScorer {
     /// The smallest variance of every target e in every source c's whitened frame, 2K×2K
     /// (`rqmc`).
     pub(super) finest: Vec<f64>,
+    /// The smallest variance of every target e along an axis of every source c's whitened
+    /// frame, the axes of the tensor rules' nodes, 2K×2K: at least `finest` (`rqmc`).
+    pub(super) finest_on_axes: Vec<f64>,
     /// σ_max(P_e L_c) for every source c and target e, 2K×2K: how far c's nodes reach in e's
     /// whitened frame per unit of their radius (the reciprocal square root of `finest`).
     pub(super) stretch: Vec<f64>,
@@ -61,6 +64,7 @@ impl MixtureScorer {
             bures: Vec::new(),
             simd: Simd::detect(),
             finest: Vec::new(),
+            finest_on_axes: Vec::new(),
             stretch: Vec::new(),
         };
         let covs: Vec<nalgebra::DMatrix<f64>> = cov_f
@@ -70,7 +74,7 @@ impl MixtureScorer {
             .collect();
         s.factor(&covs)?;
         s.bures = w2::bures_terms(&covs, k);
-        s.finest = s.finest_variances();
+        (s.finest, s.finest_on_axes) = s.finest_variances();
         s.stretch = s.finest.iter().map(|v| 1.0 / v.sqrt()).collect();
         s.refinement = Refinement::new(&s, js)?;
         Ok(s)

@@ -282,6 +282,59 @@ mod tests {
     }
 
     #[test]
+    fn a_target_thin_across_the_axes_does_not_leave_a_source_marginal() {
+        // f's second component of sd 0.55 along one direction and 1 across it, beside sd-1
+        // components: along the first axis it leaves the broad sources marginal; along the
+        // diagonal (1, 1, 1)/√3 the rules' axes see it 0.75 wide (1 / sqrt(1 + (1/0.55² − 1)/3))
+        // and they are resolved, and the estimate, which then stops at the first level, is
+        // within the bound of the 16-node rule.
+        let thin = |v: [f64; 3]| {
+            let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let u = v.map(|x| x / n);
+            let mut c = vec![0.0; 9];
+            for a in 0..3 {
+                for b in 0..3 {
+                    c[a * 3 + b] =
+                        f64::from(u8::from(a == b)) + (0.55f64.powi(2) - 1.0) * u[a] * u[b];
+                }
+            }
+            c
+        };
+        let unit = vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        for (dir, marginal) in [([1.0, 0.0, 0.0], true), ([1.0, 1.0, 1.0], false)] {
+            let score = |js: JsMethod| {
+                let mix = MixtureScorer::new(
+                    &[unit.clone(), thin(dir)],
+                    &[unit.clone(), unit.clone()],
+                    3,
+                    js,
+                )
+                .unwrap();
+                let mut sc = Scratch {
+                    w: vec![0.7, 0.3, 0.6, 0.4],
+                    m: vec![0.0, 0.0, 0.0, 0.4, 0.3, -0.2, 0.3, 0.0, 0.1, -0.5, 0.4, 0.2],
+                    randomised: vec![false; 4],
+                    light: vec![false; 4],
+                    ..Scratch::default()
+                };
+                mix.thinnest_targets(&mut sc);
+                let flags: Vec<bool> = (0..4).map(|c| mix.marginal(c, 0.0, &sc)).collect();
+                (mix.js_refined(&mut sc), flags)
+            };
+            let (js, flags) = score(JsMethod::default());
+            assert_eq!(flags, [marginal, false, marginal, marginal], "{dir:?}");
+            let (reference, _) = score(JsMethod::Quadrature {
+                nodes: 16,
+                adaptive: false,
+            });
+            assert!(
+                (js - reference).abs() <= 0.5 * js_bound(reference),
+                "{dir:?}: {js} against {reference}"
+            );
+        }
+    }
+
+    #[test]
     fn marginal_sources_are_refined_unless_their_targets_are_light() {
         // The target of sd 0.5 carries weight 0.3: the broad sources and g's second (sd 0.9,
         // to which it is 0.56 sd) are marked. At weight 3e-4 (½·w·ln 2 = 1.0e-4 nats, within

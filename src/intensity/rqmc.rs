@@ -45,11 +45,14 @@ const MISS: f64 = 0.01;
 /// leaves the source unresolved by the tensor rules.
 pub(super) const RESOLVED: f64 = 0.4;
 
-/// A target between `RESOLVED` and this leaves the source *marginal*: from here up the
-/// 4-node rule is off by at most 0.055 of a feature's height, below it by up to 0.21 (the
-/// table of `docs/js-estimator.md`), and the two forms at the 4-node rule were seen to agree
-/// on values off by more than the bound (the OpenACC model's heavy sources), so a marginal
-/// source is settled only by the comparison of two levels, else by the randomised level.
+/// A target not unresolved (`RESOLVED`) whose standard deviation along some axis of a
+/// source's whitened frame (the axes of the tensor rules) is under this leaves the source
+/// *marginal*: from here up the 4-node rule is off by at most 0.055 of the height of a
+/// feature along an axis, below it by up to 0.21 (the tables of `docs/js-estimator.md`; a
+/// feature across the axes is seen wider along each, and the rule's error is smaller still),
+/// and the two forms at the 4-node rule were seen to agree on values off by more than the
+/// bound (the OpenACC model's heavy sources), so a marginal source is settled only by the
+/// comparison of two levels, else by the randomised level.
 pub(super) const MARGINAL: f64 = 0.7;
 
 /// Targets lighter than this do not make a source unresolved: the part of E_m[H] where such
@@ -107,25 +110,34 @@ impl MixtureScorer {
     }
 
     /// The smallest variance of every target e in every source c's whitened frame (the
-    /// smallest eigenvalue of P_c Σ_e P_cᵀ), 2K×2K.
-    pub(super) fn finest_variances(&self) -> Vec<f64> {
+    /// smallest eigenvalue of P_c Σ_e P_cᵀ), and the smallest along an axis of that frame
+    /// (along axis k, where the tensor rules place their nodes, e's density on lines has the
+    /// variance 1 / |P_e L_c e_k|²), 2K×2K each.
+    pub(super) fn finest_variances(&self) -> (Vec<f64>, Vec<f64>) {
         let n2 = 2 * self.k;
         let mut v = vec![0.0; n2 * n2];
+        let mut on_axes = vec![0.0; n2 * n2];
         for c in 0..n2 {
             let pc = self.matrix(&self.p_inv, c);
+            let lc = self.matrix(&self.l_y, c);
             for e in 0..n2 {
                 let a = &pc * self.matrix(&self.l_y, e);
                 let ev = nalgebra::SymmetricEigen::new(&a * a.transpose()).eigenvalues;
                 v[c * n2 + e] = ev.iter().copied().fold(f64::INFINITY, f64::min);
+                let b = self.matrix(&self.p_inv, e) * &lc;
+                on_axes[c * n2 + e] = b
+                    .column_iter()
+                    .map(|col| 1.0 / col.norm_squared())
+                    .fold(f64::INFINITY, f64::min);
             }
         }
-        v
+        (v, on_axes)
     }
 
     /// Per source c, into `sc.thinnest`, the smallest variance in c's whitened frame of the
     /// frame's targets that shape c's integrand (weight ≥ `FEATURE_WEIGHT`, mean within
-    /// `COVER`) and thinner than `MARGINAL`, ∞ where none is: what `unresolved` and
-    /// `marginal` compare. Into
+    /// `COVER`) and are thinner than `RESOLVED` in some direction or than `MARGINAL` along
+    /// some axis, ∞ where none is: what `unresolved` and `marginal` compare. Into
     /// `sc.marginal_w[c]` the largest weight of those between `RESOLVED` and `MARGINAL`, and
     /// into `sc.marginal_t[e]` whether target e is one of those for some source.
     pub(super) fn thinnest_targets(&self, sc: &mut Scratch) {
@@ -140,9 +152,12 @@ impl MixtureScorer {
         for c in 0..n2 {
             for e in 0..n2 {
                 let v = self.finest[c * n2 + e];
+                // Unresolved by its narrowest direction, marginal by its narrowest along an
+                // axis of the rules (`MARGINAL`).
+                let shapes = v < r2 || self.finest_on_axes[c * n2 + e] < m2;
                 if e == c
                     || sc.w[e] < FEATURE_WEIGHT
-                    || v >= m2
+                    || !shapes
                     || self.mahalanobis2(c, e, &sc.m) >= COVER
                 {
                     continue;
