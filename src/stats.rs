@@ -11,23 +11,72 @@ pub fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
     sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo])
 }
 
-/// Ranks 1..n with ties given their average rank.
-pub fn average_ranks(x: &[f64]) -> Vec<f64> {
-    let mut idx: Vec<usize> = (0..x.len()).collect();
-    idx.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
-    let mut r = vec![0.0; x.len()];
+/// The positions of `x` in ascending `total_cmp` order (equal values by position), with the
+/// values in that order. The sort runs on (key, position) pairs held together, the key the bits of
+/// the value mapped to an integer of the same order: sorting positions by a comparison that
+/// looks the values up reads them at random, which on a whole scan's columns (16 M frames,
+/// 128 MB each) spent nearly all its time in cache misses (41 s for the statistics stage
+/// against 6 s at 4 M frames). On rayon's pool (the stages that call it have the cores).
+fn sorted_with_positions(x: &[f64]) -> Vec<(i64, u32)> {
+    use rayon::slice::ParallelSliceMut;
+    debug_assert!(x.len() <= u32::MAX as usize);
+    let mut pairs: Vec<(i64, u32)> = x
+        .iter()
+        .enumerate()
+        .map(|(i, v)| (total_key(v.to_bits() as i64), i as u32))
+        .collect();
+    // By (key, position): the order of a stable sort, so that values that are not equal to
+    // themselves (NaN, each its own run) get the same ranks on every run.
+    pairs.par_sort_unstable();
+    pairs
+}
+
+/// The order-preserving integer of `f64::total_cmp` (the same map: the magnitude bits of a
+/// negative value flipped); its own inverse.
+fn total_key(bits: i64) -> i64 {
+    bits ^ ((((bits >> 63) as u64) >> 1) as i64)
+}
+
+/// Walks the runs of equal values (`==`, as f64: ±0 tie, NaNs do not) of sorted `pairs`,
+/// calling `rank(first, last, position)` (0-based positions in the order) for every member.
+fn for_each_tie_run(pairs: &[(i64, u32)], mut rank: impl FnMut(usize, usize, u32)) {
+    let value = |k: i64| f64::from_bits(total_key(k) as u64);
     let mut i = 0;
-    while i < idx.len() {
+    while i < pairs.len() {
         let mut j = i;
-        while j + 1 < idx.len() && x[idx[j + 1]] == x[idx[i]] {
+        let vi = value(pairs[i].0);
+        while j + 1 < pairs.len() && value(pairs[j + 1].0) == vi {
             j += 1;
         }
-        let avg = (i + j) as f64 / 2.0 + 1.0;
-        for &k in &idx[i..=j] {
-            r[k] = avg;
+        for p in &pairs[i..=j] {
+            rank(i, j, p.1);
         }
         i = j + 1;
     }
+}
+
+/// Ranks 1..n with ties given their average rank.
+pub fn average_ranks(x: &[f64]) -> Vec<f64> {
+    let mut r = vec![0.0; x.len()];
+    if x.len() > u32::MAX as usize {
+        // Beyond the positions `sorted_with_positions` holds: by positions.
+        let mut idx: Vec<usize> = (0..x.len()).collect();
+        idx.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
+        let mut i = 0;
+        while i < idx.len() {
+            let mut j = i;
+            while j + 1 < idx.len() && x[idx[j + 1]] == x[idx[i]] {
+                j += 1;
+            }
+            for &k in &idx[i..=j] {
+                r[k] = (i + j) as f64 / 2.0 + 1.0;
+            }
+            i = j + 1;
+        }
+        return r;
+    }
+    let pairs = sorted_with_positions(x);
+    for_each_tie_run(&pairs, |i, j, k| r[k as usize] = (i + j) as f64 / 2.0 + 1.0);
     r
 }
 
@@ -37,22 +86,9 @@ pub fn doubled_ranks(x: &[f64]) -> Option<Vec<u32>> {
     if x.len() >= (u32::MAX / 2) as usize {
         return None;
     }
-    let mut idx: Vec<u32> = (0..x.len() as u32).collect();
-    // Unstable (no scratch): the order among equal values does not change their ranks.
-    idx.sort_unstable_by(|&a, &b| x[a as usize].total_cmp(&x[b as usize]));
+    let pairs = sorted_with_positions(x);
     let mut r = vec![0u32; x.len()];
-    let mut i = 0;
-    while i < idx.len() {
-        let mut j = i;
-        while j + 1 < idx.len() && x[idx[j + 1] as usize] == x[idx[i] as usize] {
-            j += 1;
-        }
-        let twice = (i + j + 2) as u32;
-        for &k in &idx[i..=j] {
-            r[k as usize] = twice;
-        }
-        i = j + 1;
-    }
+    for_each_tie_run(&pairs, |i, j, k| r[k as usize] = (i + j + 2) as u32);
     Some(r)
 }
 
@@ -132,6 +168,50 @@ mod tests {
         assert_eq!(roc_auc(&[1.0], &[1.0]), 0.5);
         // scikit-learn: roc_auc_score([1,1,0,0,1], [0.9,0.4,0.35,0.8,0.1]) = 0.5
         assert!((roc_auc(&[0.9, 0.4, 0.1], &[0.35, 0.8]) - 0.5).abs() < 1e-12);
+    }
+
+    /// The ranks of the sort on (key, position) pairs are those of sorting positions by
+    /// `total_cmp` (the way they were computed before), on values with many ties, both
+    /// zeros, negatives, infinities and NaN.
+    #[test]
+    fn ranks_match_a_sort_of_positions() {
+        use rand::rngs::Xoshiro256PlusPlus;
+        use rand::{RngExt, SeedableRng};
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
+        let pool = [
+            -0.0,
+            0.0,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            -1.5,
+            2.25,
+        ];
+        let x: Vec<f64> = (0..20_000)
+            .map(|i| match i % 4 {
+                0 => pool[rng.random_range(0..pool.len())],
+                1 => (rng.random::<f64>() * 20.0).floor() - 10.0,
+                _ => rng.random::<f64>() * 2.0 - 1.0,
+            })
+            .collect();
+        let mut idx: Vec<usize> = (0..x.len()).collect();
+        idx.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
+        let mut want = vec![0.0; x.len()];
+        let mut i = 0;
+        while i < idx.len() {
+            let mut j = i;
+            while j + 1 < idx.len() && x[idx[j + 1]] == x[idx[i]] {
+                j += 1;
+            }
+            for &k in &idx[i..=j] {
+                want[k] = (i + j) as f64 / 2.0 + 1.0;
+            }
+            i = j + 1;
+        }
+        let got = average_ranks(&x);
+        assert!(got.iter().zip(&want).all(|(a, b)| a == b));
+        let doubled = doubled_ranks(&x).unwrap();
+        assert!(doubled.iter().zip(&want).all(|(d, w)| *d as f64 == 2.0 * w));
     }
 
     /// The doubled integer ranks are exactly twice the average ranks, ties and NaN included.

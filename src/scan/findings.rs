@@ -210,7 +210,7 @@ pub fn statistics(
     };
     let mut all_js = column(|s| &s.scores.js);
     let rank_js = stats::doubled_ranks(&all_js);
-    all_js.sort_unstable_by(f64::total_cmp);
+    all_js.par_sort_unstable_by(f64::total_cmp);
     let js_lines = pop_thresholds(&all_js);
     let js = Distribution::of_sorted(&all_js, JS_THRESHOLDS.into_iter().chain(tops(&js_lines)));
     drop(all_js);
@@ -219,7 +219,7 @@ pub fn statistics(
         (Some(rx), Some(ry)) => stats::spearman_doubled(&rx, &ry),
         _ => stats::spearman(&column(|s| &s.scores.js), &all_w2),
     };
-    all_w2.sort_unstable_by(f64::total_cmp);
+    all_w2.par_sort_unstable_by(f64::total_cmp);
     let w2_lines = pop_thresholds(&all_w2);
     let w2 = Distribution::of_sorted(&all_w2, W2_THRESHOLDS.into_iter().chain(tops(&w2_lines)));
     drop(all_w2);
@@ -340,6 +340,14 @@ pub struct InfluenceFigures {
 /// Fraction of frames counted as high influence.
 pub const TOP_INFLUENCE: f64 = 0.10;
 
+/// Spearman's correlation of `x` with `y`, whose doubled ranks are `rank_y` where they fit.
+fn spearman_with(x: &[f64], rank_y: Option<&[u32]>, y: &[f64]) -> f64 {
+    match (stats::doubled_ranks(x), rank_y) {
+        (Some(rx), Some(ry)) if rx.len() >= 2 => stats::spearman_doubled(&rx, ry),
+        _ => stats::spearman(x, y),
+    }
+}
+
 fn truth_figures(scored: &[&Scored], selections: &[Vec<Selection>]) -> Option<TruthFigures> {
     if scored.iter().all(|s| s.truth.is_empty()) {
         return None;
@@ -397,7 +405,7 @@ fn truth_figures(scored: &[&Scored], selections: &[Vec<Selection>]) -> Option<Tr
         .collect();
     if !infl.is_empty() {
         let mut sorted = infl.clone();
-        sorted.sort_by(f64::total_cmp);
+        sorted.par_sort_unstable_by(f64::total_cmp);
         let q = |p: f64| stats::quantile_sorted(&sorted, p);
         let top_threshold = q(1.0 - TOP_INFLUENCE);
         let (mut pos_js, mut neg_js, mut pos_w2, mut neg_w2) =
@@ -411,13 +419,15 @@ fn truth_figures(scored: &[&Scored], selections: &[Vec<Selection>]) -> Option<Tr
                 neg_w2.push(w);
             }
         }
+        // The influence's ranks once for both correlations.
+        let rank_infl = stats::doubled_ranks(&infl);
         t.influence = Some(InfluenceFigures {
             frames: infl.len(),
             mean: infl.iter().sum::<f64>() / infl.len() as f64,
             quantiles: [q(0.5), q(0.9), q(0.99)],
             zero_fraction: infl.iter().filter(|&&x| x == 0.0).count() as f64 / infl.len() as f64,
-            spearman_js: stats::spearman(&js, &infl),
-            spearman_w2: stats::spearman(&w2, &infl),
+            spearman_js: spearman_with(&js, rank_infl.as_deref(), &infl),
+            spearman_w2: spearman_with(&w2, rank_infl.as_deref(), &infl),
             top_threshold,
             top_frames: pos_js.len(),
             auc_js: stats::roc_auc(&pos_js, &neg_js),
