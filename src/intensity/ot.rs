@@ -1,5 +1,6 @@
 //! Exact optimal transport between two small discrete distributions: the transportation
-//! simplex (northwest-corner start, MODI potentials, cycle pivots).
+//! simplex (the last solve's optimal basis as the start where it is still feasible, else the
+//! northwest corner; MODI potentials, cycle pivots).
 //!
 //! Written by hand because the per-frame problem is tiny (K×K, K ≈ 4–12) and must be solved
 //! ~10⁵ times a second without allocation; the Rust LP crates are general-purpose solvers that
@@ -20,6 +21,12 @@ pub struct Emd {
     ra: Vec<f64>,
     rb: Vec<f64>,
     pivots: usize,
+    /// The shape (m, n) of the last solve whose basis is kept for the next (`forget` clears).
+    warm: Option<(usize, usize)>,
+    /// Scratch of `tree_flows`: the nodes' degrees in the basis tree and their residuals.
+    degree: Vec<usize>,
+    residual: Vec<f64>,
+    dense: Vec<f64>,
 }
 
 impl Emd {
@@ -34,27 +41,13 @@ impl Emd {
         self.ra.extend_from_slice(a);
         self.rb.clear();
         self.rb.extend(b.iter().map(|x| x * sa / sb));
-        // Northwest corner: m + n − 1 basic cells forming a spanning tree.
-        self.basis.clear();
-        self.flow.clear();
-        self.is_basic.clear();
-        self.is_basic.resize(m * n, false);
-        let (mut i, mut j) = (0, 0);
-        loop {
-            let x = self.ra[i].min(self.rb[j]).max(0.0);
-            self.basis.push((i, j));
-            self.flow.push(x);
-            self.is_basic[i * n + j] = true;
-            self.ra[i] -= x;
-            self.rb[j] -= x;
-            if i == m - 1 && j == n - 1 {
-                break;
-            }
-            if j == n - 1 || (i < m - 1 && self.ra[i] <= self.rb[j]) {
-                i += 1;
-            } else {
-                j += 1;
-            }
+        // Warm start: the optimal basis of the last solve of this shape, where its tree's flows
+        // for these marginals are feasible (consecutive frames of a pair move the weights and
+        // means a little, so it is mostly still optimal and no pivot follows); else the
+        // northwest corner.
+        let warm = self.warm == Some((m, n)) && self.tree_flows(m, n, sa);
+        if !warm {
+            self.northwest(m, n);
         }
         let scale = cost.iter().fold(0.0f64, |s, c| s.max(c.abs())).max(1e-300);
         self.pivots = 0;
@@ -79,11 +72,101 @@ impl Emd {
             self.pivot(best.0 / n, best.0 % n, m, n);
             self.pivots += 1;
         }
-        self.basis
-            .iter()
-            .zip(&self.flow)
-            .map(|(&(i, j), x)| x * cost[i * n + j])
-            .sum()
+        self.warm = Some((m, n));
+        // The value from the final basis alone, whatever the path to it: the tree's flows
+        // solved again from the marginals, summed in the order of the cells. So a frame gets
+        // the same bits however warm the start was (but where the optimum is degenerate and
+        // the path ends at another optimal basis).
+        // (A warm start without pivots has them already.)
+        let solved = warm && self.pivots == 0;
+        if !solved && !self.tree_flows(m, n, sa) {
+            // Rounding left a flow below 0 at an optimal basis: the pivots' flows stand.
+            self.flow.iter_mut().for_each(|x| *x = x.max(0.0));
+        }
+        self.dense.clear();
+        self.dense.resize(m * n, 0.0);
+        for (&(i, j), &x) in self.basis.iter().zip(&self.flow) {
+            self.dense[i * n + j] = x;
+        }
+        self.dense.iter().zip(cost).map(|(x, c)| x * c).sum()
+    }
+
+    /// Forgets the basis kept for a warm start: the next solve starts from the northwest
+    /// corner (a new pair, so that its scores do not depend on the pair scored before).
+    pub fn forget(&mut self) {
+        self.warm = None;
+    }
+
+    /// Northwest corner: m + n − 1 basic cells forming a spanning tree, with their flows
+    /// (`self.ra` and `self.rb` kept: what is left of them in `self.residual`).
+    fn northwest(&mut self, m: usize, n: usize) {
+        self.basis.clear();
+        self.flow.clear();
+        self.is_basic.clear();
+        self.is_basic.resize(m * n, false);
+        self.residual.clear();
+        self.residual.extend_from_slice(&self.ra);
+        self.residual.extend_from_slice(&self.rb);
+        let (mut i, mut j) = (0, 0);
+        loop {
+            let x = self.residual[i].min(self.residual[m + j]).max(0.0);
+            self.basis.push((i, j));
+            self.flow.push(x);
+            self.is_basic[i * n + j] = true;
+            self.residual[i] -= x;
+            self.residual[m + j] -= x;
+            if i == m - 1 && j == n - 1 {
+                break;
+            }
+            if j == n - 1 || (i < m - 1 && self.residual[i] <= self.residual[m + j]) {
+                i += 1;
+            } else {
+                j += 1;
+            }
+        }
+    }
+
+    /// The flows of the basis tree (`self.basis`) for the marginals in `self.ra` and
+    /// `self.rb` (totals `total`), by eliminating leaves in the order of their index: a
+    /// tree's flows are unique. Whether they are feasible (none below −1e-14 of the total;
+    /// the small negatives of rounding set to 0). Leaves `self.ra` and `self.rb` as they
+    /// were.
+    fn tree_flows(&mut self, m: usize, n: usize, total: f64) -> bool {
+        if self.basis.len() != m + n - 1 {
+            return false;
+        }
+        self.build_adjacency(m, n);
+        self.degree.clear();
+        self.degree
+            .extend(self.adj[..m + n].iter().map(|a| a.len()));
+        self.residual.clear();
+        self.residual.extend_from_slice(&self.ra);
+        self.residual.extend_from_slice(&self.rb);
+        self.known.clear();
+        self.known.resize(self.basis.len(), false); // edges solved
+        for _ in 0..self.basis.len() {
+            let Some(leaf) = (0..m + n).find(|&v| self.degree[v] == 1) else {
+                return false; // not a tree
+            };
+            let Some(&e) = self.adj[leaf].iter().find(|&&e| !self.known[e]) else {
+                return false;
+            };
+            let (i, j) = self.basis[e];
+            let other = if leaf < m { m + j } else { i };
+            let x = self.residual[leaf];
+            self.flow[e] = x;
+            self.known[e] = true;
+            self.residual[leaf] = 0.0;
+            self.residual[other] -= x;
+            self.degree[leaf] = 0;
+            self.degree[other] -= 1;
+        }
+        let floor = -1e-14 * total.abs().max(f64::MIN_POSITIVE);
+        if self.flow.iter().any(|&x| x < floor || !x.is_finite()) {
+            return false;
+        }
+        self.flow.iter_mut().for_each(|x| *x = x.max(0.0));
+        true
     }
 
     /// Dual potentials (u, v) of the current basis, u_0 = 0.
@@ -241,6 +324,62 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A warm start along a sequence of nearby problems (as the frames of a pair give) ends
+    /// at the optimum (duality) with the same bits as a cold start of each problem (the value
+    /// is taken from the final basis alone); problems of another shape in between start cold.
+    #[test]
+    fn warm_starts_give_the_bits_of_cold_starts() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
+        let (mut warm, mut cold) = (Emd::default(), Emd::default());
+        let k = 6;
+        let mut a: Vec<f64> = (0..k).map(|_| rng.random::<f64>() + 0.05).collect();
+        let mut b: Vec<f64> = (0..k).map(|_| rng.random::<f64>() + 0.05).collect();
+        let mut cost: Vec<f64> = (0..k * k).map(|_| rng.random::<f64>() * 3.0).collect();
+        let (mut warmed, mut pivots) = (0, 0);
+        for step in 0..2000 {
+            // Drift, and now and then a jump or a problem of another shape.
+            let jump = step % 97 == 0;
+            for x in a.iter_mut().chain(b.iter_mut()) {
+                *x = (*x * (1.0 + 0.05 * (rng.random::<f64>() - 0.5))).max(1e-4);
+                if jump {
+                    *x = rng.random::<f64>() + 0.01;
+                }
+            }
+            for c in cost.iter_mut() {
+                *c = (*c + 0.02 * (rng.random::<f64>() - 0.5)).max(0.0);
+            }
+            let (sa, sb): (f64, f64) = (a.iter().sum(), b.iter().sum());
+            let an: Vec<f64> = a.iter().map(|x| x / sa).collect();
+            let bn: Vec<f64> = b.iter().map(|x| x / sb).collect();
+            if step % 89 == 0 {
+                let v = warm.solve(&an[..3], &bn, &cost[..3 * k]);
+                cold.forget();
+                assert_eq!(
+                    v.to_bits(),
+                    cold.solve(&an[..3], &bn, &cost[..3 * k]).to_bits()
+                );
+            }
+            let was_warm = warm.warm == Some((k, k));
+            let v = warm.solve(&an, &bn, &cost);
+            warmed += usize::from(was_warm);
+            pivots += warm.pivots;
+            cold.forget();
+            let want = cold.solve(&an, &bn, &cost);
+            assert_eq!(
+                v.to_bits(),
+                want.to_bits(),
+                "step {step}: {v} against {want}"
+            );
+            let (u, w) = warm.duals();
+            let dual: f64 = an.iter().zip(u).map(|(x, y)| x * y).sum::<f64>()
+                + bn.iter().zip(w).map(|(x, y)| x * y).sum::<f64>();
+            assert!((v - dual).abs() < 1e-12, "step {step}: {v} vs {dual}");
+        }
+        // Most solves started warm and most of those needed no pivot.
+        assert!(warmed > 1900, "{warmed}");
+        assert!(pivots < 2000, "{pivots} pivots");
     }
 
     #[test]

@@ -57,6 +57,9 @@ pub fn score_pair(
         cond: Vec::with_capacity(if emit_features { n * c } else { 0 }),
     };
     let key = fnv(&p.pair_id);
+    // Each pair's transport problems start cold: its scores do not depend on which pair this
+    // thread scored before (`ot::Emd`'s warm start runs along the pair's frames).
+    sc.emd.forget();
     let mut x = vec![0.0; c];
     for i in ends {
         write_cond(p, spec, i, &mut x);
