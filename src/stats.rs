@@ -57,26 +57,33 @@ fn for_each_tie_run(pairs: &[(i64, u32)], mut rank: impl FnMut(usize, usize, u32
 
 /// Ranks 1..n with ties given their average rank.
 pub fn average_ranks(x: &[f64]) -> Vec<f64> {
-    let mut r = vec![0.0; x.len()];
     if x.len() > u32::MAX as usize {
-        // Beyond the positions `sorted_with_positions` holds: by positions.
-        let mut idx: Vec<usize> = (0..x.len()).collect();
-        idx.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
-        let mut i = 0;
-        while i < idx.len() {
-            let mut j = i;
-            while j + 1 < idx.len() && x[idx[j + 1]] == x[idx[i]] {
-                j += 1;
-            }
-            for &k in &idx[i..=j] {
-                r[k] = (i + j) as f64 / 2.0 + 1.0;
-            }
-            i = j + 1;
-        }
-        return r;
+        // Beyond the positions `sorted_with_positions` holds.
+        return average_ranks_by_positions(x);
     }
+    let mut r = vec![0.0; x.len()];
     let pairs = sorted_with_positions(x);
     for_each_tie_run(&pairs, |i, j, k| r[k as usize] = (i + j) as f64 / 2.0 + 1.0);
+    r
+}
+
+/// [`average_ranks`] by sorting positions by their values (stable): slow on long columns
+/// (a cache miss per comparison), for columns of more than 2^32 values.
+fn average_ranks_by_positions(x: &[f64]) -> Vec<f64> {
+    let mut r = vec![0.0; x.len()];
+    let mut idx: Vec<usize> = (0..x.len()).collect();
+    idx.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
+    let mut i = 0;
+    while i < idx.len() {
+        let mut j = i;
+        while j + 1 < idx.len() && x[idx[j + 1]] == x[idx[i]] {
+            j += 1;
+        }
+        for &k in &idx[i..=j] {
+            r[k] = (i + j) as f64 / 2.0 + 1.0;
+        }
+        i = j + 1;
+    }
     r
 }
 
@@ -171,8 +178,8 @@ mod tests {
     }
 
     /// The ranks of the sort on (key, position) pairs are those of sorting positions by
-    /// `total_cmp` (the way they were computed before), on values with many ties, both
-    /// zeros, negatives, infinities and NaN.
+    /// `total_cmp` (the way they were computed before, kept for columns beyond 2^32), on
+    /// values with many ties, both zeros, negatives, infinities and NaN.
     #[test]
     fn ranks_match_a_sort_of_positions() {
         use rand::rngs::Xoshiro256PlusPlus;
@@ -194,20 +201,7 @@ mod tests {
                 _ => rng.random::<f64>() * 2.0 - 1.0,
             })
             .collect();
-        let mut idx: Vec<usize> = (0..x.len()).collect();
-        idx.sort_by(|&a, &b| x[a].total_cmp(&x[b]));
-        let mut want = vec![0.0; x.len()];
-        let mut i = 0;
-        while i < idx.len() {
-            let mut j = i;
-            while j + 1 < idx.len() && x[idx[j + 1]] == x[idx[i]] {
-                j += 1;
-            }
-            for &k in &idx[i..=j] {
-                want[k] = (i + j) as f64 / 2.0 + 1.0;
-            }
-            i = j + 1;
-        }
+        let want = average_ranks_by_positions(&x);
         let got = average_ranks(&x);
         assert!(got.iter().zip(&want).all(|(a, b)| a == b));
         let doubled = doubled_ranks(&x).unwrap();
