@@ -337,7 +337,7 @@ mod tests {
         let mut a: Vec<f64> = (0..k).map(|_| rng.random::<f64>() + 0.05).collect();
         let mut b: Vec<f64> = (0..k).map(|_| rng.random::<f64>() + 0.05).collect();
         let mut cost: Vec<f64> = (0..k * k).map(|_| rng.random::<f64>() * 3.0).collect();
-        let (mut warmed, mut pivots) = (0, 0);
+        let (mut without_pivots, mut pivots) = (0, 0);
         for step in 0..2000 {
             // Drift, and now and then a jump or a problem of another shape.
             let jump = step % 97 == 0;
@@ -361,9 +361,8 @@ mod tests {
                     cold.solve(&an[..3], &bn, &cost[..3 * k]).to_bits()
                 );
             }
-            let was_warm = warm.warm == Some((k, k));
             let v = warm.solve(&an, &bn, &cost);
-            warmed += usize::from(was_warm);
+            without_pivots += usize::from(warm.pivots == 0);
             pivots += warm.pivots;
             cold.forget();
             let want = cold.solve(&an, &bn, &cost);
@@ -377,8 +376,10 @@ mod tests {
                 + bn.iter().zip(w).map(|(x, y)| x * y).sum::<f64>();
             assert!((v - dual).abs() < 1e-12, "step {step}: {v} vs {dual}");
         }
-        // Most solves started warm and most of those needed no pivot.
-        assert!(warmed > 1900, "{warmed}");
+        // Most warm starts need no pivot (a cold start from the northwest corner of 6 × 6
+        // rarely does), and far fewer pivots in all.
+        eprintln!("{without_pivots} of 2000 solves without a pivot, {pivots} pivots");
+        assert!(without_pivots > 1000, "{without_pivots}");
         assert!(pivots < 2000, "{pivots} pivots");
     }
 
